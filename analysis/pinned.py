@@ -47,20 +47,43 @@ def _check(radius, gap, volume, surface_tension):
 
 
 def _solve_dimensionless(h: float, v: float, r_top: float, guess: tuple | None):
-    """Solve with lengths scaled by the bottom pad radius. Returns (r nodes, p, z nodes)."""
+    """Solve with lengths scaled by the bottom pad radius. Returns (r, p, z, d/dz).
+
+    From a guess (a neighbouring solution) Newton runs directly; cold, the solution is
+    continued from the exact cylinder (r = 1, p = 1 at h0 = v / pi), stepping the gap
+    geometrically and the top radius linearly, halving the step where Newton fails."""
+    if guess is not None:
+        try:
+            return _newton(h, v, r_top, guess)
+        except ModelError:
+            pass
+    h0 = v / math.pi
+    state = (np.ones(N_NODES + 1), 1.0)
+    s, ds = 0.0, min(1.0, 0.08 / max(abs(math.log(h / h0)), 1e-12))
+    while s < 1.0:
+        s_try = min(1.0, s + ds)
+        try:
+            r, p, z, dz = _newton(h0 * (h / h0) ** s_try, v, 1.0 + s_try * (r_top - 1.0), state)
+        except ModelError:
+            ds *= 0.5
+            if ds < 1e-4:
+                raise
+            continue
+        s, state = s_try, (r, p)
+        ds = min(2.0 * ds, 1.0)
+    return r, p, z, dz
+
+
+def _newton(h: float, v: float, r_top: float, guess: tuple):
+    """Newton iterations on the collocation equations from ``guess`` = (r nodes, p)."""
     x, d1, w = cheb(N_NODES)
     z = 0.5 * h * (1.0 - x)          # x = 1 -> z = 0 (bottom), x = -1 -> z = h (top)
     dz = -2.0 / h * d1               # d/dz
     dzz = dz @ dz
     wz = 0.5 * h * w
     n = N_NODES + 1
-    if guess is None:
-        r_mean = math.sqrt(v / (math.pi * h))
-        r = r_mean + (1.0 + (r_top - 1.0) * z / h - r_mean) * (2.0 * z / h - 1.0) ** 2
-        p = 1.0 / r_mean
-    else:
-        r, p = guess
-        r = r.copy()
+    r, p = guess
+    r = r.copy()
     inner = slice(1, n - 1)
     for _ in range(60):
         a = dz @ r
@@ -85,15 +108,26 @@ def _solve_dimensionless(h: float, v: float, r_top: float, guess: tuple | None):
             step = np.linalg.solve(jac, -res)
         except np.linalg.LinAlgError:
             break
-        # damp steps that would push the profile through the axis
+        norm0 = np.linalg.norm(res)
+        if norm0 < 1e-10 and np.max(np.abs(step)) < 1e-9:
+            if np.min(r) < 1e-3:
+                break
+            return r, p, z, dz
         lam = 1.0
-        while np.any(r + lam * step[:n] <= 0.05 * np.min(r)) and lam > 1e-3:
+        while lam > 1e-4:
+            r_try, p_try = r + lam * step[:n], p + lam * step[n]
+            if np.min(r_try) > 0:
+                a_t = dz @ r_try
+                q_t = 1.0 + a_t * a_t
+                res_t = np.concatenate([((dzz @ r_try) - q_t / r_try + p_try * q_t ** 1.5)[inner],
+                                        [(math.pi * np.dot(wz, r_try * r_try) - v) / v]])
+                if np.linalg.norm(res_t) < (1.0 - 1e-4 * lam) * norm0 or norm0 < 1e-11:
+                    break
             lam *= 0.5
-        r = r + lam * step[:n]
-        p = p + lam * step[n]
-        if not np.all(np.isfinite(r)) or np.min(r) <= 0:
+        else:
             break
-        if np.max(np.abs(step)) < 1e-13 and lam == 1.0:
+        r, p = r_try, p_try
+        if np.max(np.abs(step)) * lam < 1e-12:
             if np.min(r) < 1e-3:
                 break
             return r, p, z, dz
