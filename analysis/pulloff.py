@@ -45,11 +45,13 @@ def analyze_cycles(t, force, deflection, t_pos, position, events) -> list[dict]:
                "ruptured": "rupture" in ev}
         if "rupture" in ev:
             # the bridge breaks where the force jumps back towards zero: the last sample
-            # before the largest rise of the force between the peak and the rupture event
+            # before the first rise of at least half the largest one, between the peak and the
+            # rupture event (the beam then relaxes over a few samples)
             idx = np.nonzero(window)[0]
             idx = idx[idx >= i_peak]
             if len(idx) > 1:
-                jump = int(idx[np.argmax(np.diff(force[idx]))])
+                rise = np.diff(force[idx])
+                jump = int(idx[np.nonzero(rise >= 0.5 * rise.max())[0][0]])
                 row["rupture_distance"] = float(gap[jump])
             else:
                 row["rupture_distance"] = math.nan

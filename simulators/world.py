@@ -17,6 +17,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -47,6 +48,18 @@ class PullOffWorldConfig:
     extra: dict = field(default_factory=dict)
 
 
+@lru_cache(maxsize=8)
+def _force_table(radius, volume, gamma, theta1_deg, theta2_deg):
+    """F(gap) of the non-pinned meniscus from contact to rupture (cached per sample)."""
+    th1, th2 = math.radians(theta1_deg), math.radians(theta2_deg)
+    sphere = nonpinned.Sphere(radius)
+    rupture = nonpinned.rupture_distance(sphere, volume, gamma, th1, th2, tol=2e-3)
+    gaps = np.linspace(0.0, rupture, 36)
+    sols = nonpinned.force_distance(sphere, gaps, volume, gamma, th1, th2)
+    good = [(float(g), float(s.force)) for g, s in zip(gaps, sols) if s is not None]
+    return tuple(g for g, _ in good), tuple(f for _, f in good)
+
+
 class PullOffWorld:
     """World state advanced on demand to the current time of its clock."""
 
@@ -71,15 +84,11 @@ class PullOffWorld:
     # --- the bridge force table --------------------------------------------------------
     def _tabulate(self) -> None:
         cfg = self.cfg
-        th1, th2 = math.radians(cfg.theta_sphere_deg), math.radians(cfg.theta_plane_deg)
-        sphere = nonpinned.Sphere(cfg.sphere_radius)
         gamma = self.liquid.surface_tension
-        self.rupture_gap = nonpinned.rupture_distance(sphere, cfg.volume, gamma, th1, th2, tol=2e-3)
-        gaps = np.linspace(0.0, self.rupture_gap, 36)
-        sols = nonpinned.force_distance(sphere, gaps, cfg.volume, gamma, th1, th2)
-        good = [(g, s.force) for g, s in zip(gaps, sols) if s is not None]
-        self.table_gap = np.array([g for g, _ in good])
-        self.table_force = np.array([f for _, f in good])
+        gaps, forces = _force_table(cfg.sphere_radius, cfg.volume, gamma, cfg.theta_sphere_deg,
+                                    cfg.theta_plane_deg)
+        self.table_gap = np.array(gaps)
+        self.table_force = np.array(forces)
         self.rupture_gap = float(self.table_gap[-1])
         # a drop hanging from the sphere touches the component a little before the rupture gap
         self.formation_gap = 0.5 * self.rupture_gap
