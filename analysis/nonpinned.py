@@ -82,6 +82,23 @@ class Cone:
         return brentq(excess, 1e-12 * self.t_max, self.t_max)
 
 
+def wetted_area(solid, t) -> float:
+    """Area of the solid wetted inside the triple line at parameter t."""
+    if isinstance(solid, Sphere):
+        return 2.0 * math.pi * solid.radius ** 2 * (1.0 - math.cos(t))
+    if isinstance(solid, Cone):
+        return math.pi * t * t * math.sin(solid.alpha)
+    raise TypeError(type(solid).__name__)
+
+
+def interfacial_energy(solid, sol: "MeniscusSolution", surface_tension: float,
+                       theta_solid: float, theta_plane: float) -> float:
+    """W = gamma (Sigma - cos(theta_1) A_SL1 - cos(theta_2) A_SL2) + constant (4.1, 4.11)."""
+    a1 = wetted_area(solid, sol._x[0])
+    a2 = math.pi * sol.wetting_radius_plane ** 2
+    return surface_tension * (sol.surface_area - math.cos(theta_solid) * a1 - math.cos(theta_plane) * a2)
+
+
 @dataclass
 class MeniscusSolution:
     force: float
@@ -92,6 +109,7 @@ class MeniscusSolution:
     wetting_radius_plane: float
     filling_angle: float
     gap: float
+    surface_area: float
     r: np.ndarray = field(repr=False)
     z: np.ndarray = field(repr=False)
     ruptured: bool = False
@@ -118,9 +136,9 @@ def _shoot(solid, gap, theta1, t, P, L, dense=False):
     psi0 = theta1 + beta - math.pi
 
     def rhs(s, y):
-        r, z, psi, _ = y
+        r, z, psi, _, _ = y
         sp, cp = math.sin(psi), math.cos(psi)
-        return (cp, sp, -P - sp / r, -math.pi * r * r * sp)
+        return (cp, sp, -P - sp / r, -math.pi * r * r * sp, 2.0 * math.pi * r)
 
     def hit_plane(s, y):
         return y[1]
@@ -136,11 +154,12 @@ def _shoot(solid, gap, theta1, t, P, L, dense=False):
     climb.terminal = True
 
     span = 20.0 * (r1 + z1) + 10.0
-    sol = solve_ivp(rhs, (0.0, span), (r1, z1, psi0, 0.0), events=(hit_plane, pinch, climb),
+    sol = solve_ivp(rhs, (0.0, span), (r1, z1, psi0, 0.0, 0.0), events=(hit_plane, pinch, climb),
                     rtol=1e-10, atol=1e-12, dense_output=dense, method="RK45")
     if sol.status != 1 or len(sol.t_events[0]) == 0:
         return None
     y = sol.y_events[0][0]
+    sol.area = y[4]
     return y[2], y[3], y[0], sol
 
 
@@ -197,7 +216,7 @@ def solve_meniscus(solid, gap: float, volume: float, surface_tension: float,
     result = MeniscusSolution(
         force=laplace + tension, laplace_force=laplace, tension_force=tension, pressure=dp,
         wetting_radius_solid=r1, wetting_radius_plane=r2, filling_angle=t if isinstance(solid, Sphere)
-        else math.nan, gap=gap, r=profile[0] * L, z=profile[1] * L)
+        else math.nan, gap=gap, surface_area=ode.area * L * L, r=profile[0] * L, z=profile[1] * L)
     result._x = (t, P)
     return result
 

@@ -31,6 +31,7 @@ class BridgeSolution:
     neck_radius: float
     contact_angle_top: float
     contact_angle_bottom: float
+    surface_area: float
     z: np.ndarray = field(repr=False)
     r: np.ndarray = field(repr=False)
 
@@ -147,6 +148,8 @@ def solve_bridge(radius: float, gap: float, volume: float, surface_tension: floa
     v = volume / radius ** 3
     r, p, z, dz = _solve_dimensionless(h, v, radius_top / radius, _guess)
     a = dz @ r
+    _, _, w = cheb(N_NODES)
+    area = 2.0 * math.pi * float(np.dot(0.5 * h * w, r * np.sqrt(1.0 + a * a))) * radius ** 2
     dp = p * surface_tension / radius
     r_top_edge = radius_top
     laplace = math.pi * r_top_edge ** 2 * dp
@@ -159,7 +162,7 @@ def solve_bridge(radius: float, gap: float, volume: float, surface_tension: floa
         neck_radius=neck,
         contact_angle_top=math.pi / 2 - math.atan(a[-1]),
         contact_angle_bottom=math.pi / 2 + math.atan(a[0]),
-        z=z * radius, r=r * radius)
+        surface_area=area, z=z * radius, r=r * radius)
     sol._guess = (r, p)
     return sol
 
