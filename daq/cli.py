@@ -256,6 +256,23 @@ def cmd_runs(args) -> int:
     return 0
 
 
+def cmd_recover(args) -> int:
+    from .recorder import recover
+
+    src = Path(args.file)
+    if not src.exists():
+        raise ConfigError(f"{src}: no such file")
+    try:
+        dst = recover(src, args.out)
+    except FileExistsError:
+        raise ConfigError(f"{args.out or src.stem + '-recovered.h5'} exists; give --out") from None
+    except OSError as exc:
+        print(f"{src}: cannot recover ({exc})", file=sys.stderr)
+        return 1
+    print(dst)
+    return 0
+
+
 # --- sim ---------------------------------------------------------------------------------------
 
 def cmd_sim(args) -> int:
@@ -327,6 +344,11 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("dir", nargs="?", default="runs")
     rl.add_argument("--json", action="store_true")
     rl.set_defaults(func=cmd_runs)
+
+    rc = sub.add_parser("recover", help="write a clean copy of a run file whose process died")
+    rc.add_argument("file")
+    rc.add_argument("--out")
+    rc.set_defaults(func=cmd_recover)
 
     s = sub.add_parser("sim", help="simulated benches and instruments")
     ss = s.add_subparsers(dest="sim_command", parser_class=_Parser, required=True)

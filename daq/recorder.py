@@ -174,3 +174,20 @@ def write_results(f: h5py.File, results: dict) -> None:
             g.attrs[key] = value
         else:
             g.attrs[key] = json.dumps(value, default=float)
+
+
+def recover(path: str | Path, out: str | Path | None = None) -> Path:
+    """Copy a run file whose writer died (HDF5 keeps its open-for-write flag set, so only a
+    SWMR reader opens it) into a clean file, ``<name>-recovered.h5`` by default. The status
+    stays what the file said (``running`` for a crash); the reason notes the recovery."""
+    src = Path(path)
+    dst = Path(out) if out else src.with_name(src.stem + "-recovered.h5")
+    with h5py.File(src, "r", swmr=True) as f, h5py.File(dst, "x") as g:
+        for key, value in f.attrs.items():
+            g.attrs[key] = value
+        for name in f:
+            f.copy(f[name], g, name=name)
+        note = f"recovered from {src.name} on {_now_iso()}"
+        old = g.attrs.get("reason", "")
+        g.attrs["reason"] = f"{old}; {note}" if old else note
+    return dst

@@ -1,0 +1,179 @@
+"""The command line: exit codes, one-line errors without tracebacks, model commands."""
+import json
+import socket
+import subprocess
+import sys
+
+import h5py
+import pytest
+
+from capillab.daq.cli import main
+
+
+def run_cli(*args, timeout=120):
+    proc = subprocess.run([sys.executable, "-m", "capillab.daq.cli", *args], capture_output=True,
+                          text=True, timeout=timeout)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def one_clean_line(stderr):
+    lines = [l for l in stderr.strip().splitlines() if l.strip()]
+    assert "Traceback" not in stderr
+    return lines[-1]
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert "capillab 0.1.0" in capsys.readouterr().out
+
+
+def test_unknown_protocol_exits_2():
+    code, out, err = run_cli("run", "nonsense", "--sim")
+    assert code == 2
+    assert "unknown protocol 'nonsense'" in one_clean_line(err)
+
+
+def test_malformed_config_exits_2(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("cycles = = 3\n")
+    code, _, err = run_cli("run", "pull-off", "--sim", "--config", str(bad), "--out", str(tmp_path))
+    assert code == 2 and "malformed TOML" in one_clean_line(err)
+
+
+@pytest.mark.parametrize("setting, message", [
+    ("cycles=two", "expected an integer"), ("retract_speed=fast", "cannot read"),
+    ("retract_speed=20um", "is not a quantity in m/s"), ("bogus=1", "unknown setting"),
+])
+def test_bad_settings_exit_2(tmp_path, setting, message):
+    code, _, err = run_cli("run", "pull-off", "--sim", "--set", setting, "--out", str(tmp_path))
+    assert code == 2 and message in one_clean_line(err)
+
+
+def test_bench_config_errors_exit_2(tmp_path):
+    bench = tmp_path / "bench.toml"
+    bench.write_text('[instruments.x]\ndriver = "warp-drive"\nurl = "tcp://127.0.0.1:1"\n')
+    code, _, err = run_cli("run", "pull-off", "--bench", str(bench), "--out", str(tmp_path))
+    assert code == 2 and "warp-drive" in one_clean_line(err)
+    code, _, err = run_cli("run", "pull-off", "--out", str(tmp_path))
+    assert code == 2 and "--bench" in one_clean_line(err)
+
+
+def test_unreachable_instrument_exits_1_with_a_failed_run_file(tmp_path):
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    bench = tmp_path / "bench.toml"
+    bench.write_text(f"""
+[instruments.beam_sensor]
+driver = "keyence-lkg3000"
+url = "serial:///dev/no-such-tty"
+[instruments.stage]
+driver = "pi-gcs2"
+url = "tcp://127.0.0.1:{port}"
+[instruments.force]
+driver = "cantilever"
+sensor = "beam_sensor"
+stiffness = "5 N/m"
+[roles]
+force = "force"
+stage = "stage"
+[protocol]
+approach_start = 5e-3
+approach_limit = 4e-3
+""")
+    code, out, err = run_cli("run", "pull-off", "--bench", str(bench), "--out", str(tmp_path), "--json")
+    assert code == 1
+    assert "Traceback" not in err
+    result = json.loads(out)
+    assert result["status"] == "failed"
+    with h5py.File(result["run_file"], "r") as f:
+        assert f.attrs["status"] == "failed"
+        assert "cannot connect" in f.attrs["reason"] and "no-such-tty" in f.attrs["reason"]
+
+
+def test_analyze_and_info_on_bad_files(tmp_path):
+    code, _, err = run_cli("analyze", str(tmp_path / "none.h5"))
+    assert code == 2 and "no such file" in one_clean_line(err)
+    code, _, err = run_cli("info", str(tmp_path / "none.h5"))
+    assert code == 2
+
+
+def test_sim_list():
+    code, out, _ = run_cli("sim", "list")
+    assert code == 0
+    for name in ("pull-off", "keyence-lkg3000", "keyence-lkg5000", "pi-c863", "pi-e709"):
+        assert name in out
+
+
+def test_model_bridge_json_cylinder():
+    code, out, err = run_cli("model", "bridge", "--radius", "100um", "--gap", "100um", "--volume",
+                             "3.14159265359e-12", "--surface-tension", "0.072 N/m", "--json")
+    assert code == 0, err
+    r = json.loads(out)
+    assert r["force"] == pytest.approx(-3.14159265e-4 * 0.072, rel=1e-6)
+    assert r["contact_angle"] == pytest.approx(90, abs=1e-4)
+    for key in ("laplace_force", "tension_force", "pressure", "stiffness", "neck_radius",
+                "parabolic_force", "parabolic_stiffness"):
+        assert key in r
+    assert r["units"]["force"] == "N" and r["units"]["contact_angle"] == "deg"
+
+
+def test_model_bridge_gap_range_gives_arrays():
+    code, out, _ = run_cli("model", "bridge", "--radius", "100um", "--gap", "80um:150um:8", "--volume",
+                           "3.14159265359e-12", "--surface-tension", "0.072", "--json")
+    r = json.loads(out)
+    assert code == 0 and len(r["force"]) == 8 and len(r["gap"]) == 8
+
+
+def test_model_sphere_plane():
+    code, out, err = run_cli("model", "sphere-plane", "--radius", "0.5mm", "--gap", "0", "--volume", "0.05uL",
+                             "--surface-tension", "0.072", "--angle-sphere", "30", "--angle-plane", "30", "--json")
+    assert code == 0, err
+    r = json.loads(out)
+    assert r["ruptured"] is False and r["force"] < 0
+    assert abs(r["force"]) < abs(r["israelachvili_force"])
+    assert 0 < r["filling_angle"] < 90
+
+
+def test_model_lateral_damping_and_map(tmp_path):
+    code, out, _ = run_cli("model", "lateral-damping", "--alpha", "0.18", "--mass-ratio", "99", "--json")
+    r = json.loads(out)
+    assert code == 0 and r["tau_d"] == pytest.approx(660, rel=0.01) and r["regime"] == "underdamped"
+    png = tmp_path / "map.png"
+    code, out, err = run_cli("model", "lateral-map", "--alpha", "40:4000:16", "--mass-ratio", "400:1000:14",
+                             "--out", str(png), "--json")
+    assert code == 0, err
+    r = json.loads(out)
+    assert len(r["tau_d"]) == 16 and len(r["tau_d"][0]) == 14
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_model_kelvin_voigt_and_lateral_stiffness():
+    code, out, err = run_cli("model", "kelvin-voigt", "--radius", "0.75mm", "--gap", "0.25mm", "--volume",
+                             "0.4418 uL", "--liquid", "R47V500", "--json")
+    assert code == 0, err
+    r = json.loads(out)
+    assert r["stiffness"] > 0 and r["damping"] > 0 and r["mass"] > 0 and r["resonance_frequency"] > 0
+    code, out, _ = run_cli("model", "lateral-stiffness", "--shape", "square", "--size", "380um", "--gap",
+                           "50um", "--surface-tension", "0.425", "--json")
+    assert code == 0 and json.loads(out)["stiffness"] == pytest.approx(2 * 380e-6 * 0.425 / 50e-6)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["bridge", "--radius", "100um", "--gap", "500um", "--volume", "1e-14", "--surface-tension", "0.072"],
+     "no pinned meniscus"),
+    (["bridge", "--radius", "-1", "--gap", "100um", "--volume", "1e-12", "--surface-tension", "0.072"],
+     "radius"),
+    (["sphere-plane", "--radius", "1mm", "--gap", "0", "--volume", "1e-12", "--surface-tension", "0.072",
+      "--angle-sphere", "200"], "between 0 and 180"),
+    (["bridge", "--radius", "1mm", "--volume", "1e-12", "--surface-tension", "0.072"], "--gap is required"),
+    (["sphere-plane", "--radius", "1mm", "--gap", "0", "--volume", "1e-12", "--liquid", "mercury",
+      "--angle-sphere", "20"], "unknown liquid"),
+])
+def test_model_out_of_domain_exits_2(args, message):
+    code, out, err = run_cli("model", *args)
+    assert code == 2
+    assert message in one_clean_line(err)
