@@ -1,0 +1,111 @@
+"""Pull-off end to end on the simulated bench, through the CLI, compared with the world."""
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import pytest
+
+
+def cli(*args, timeout=240):
+    p = subprocess.run([sys.executable, "-m", "capillab.daq.cli", *args], capture_output=True, text=True,
+                       timeout=timeout)
+    return p.returncode, p.stdout, p.stderr
+
+
+@pytest.fixture(scope="module")
+def run_file(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs")
+    code, stdout, stderr = cli("run", "pull-off", "--sim", "--json", "--out", str(out))
+    assert code == 0, stderr
+    result = json.loads(stdout)
+    assert result["status"] == "completed"
+    return result["run_file"]
+
+
+def test_pull_off_force_matches_model_and_world(run_file):
+    code, stdout, stderr = cli("analyze", run_file, "--json")
+    assert code == 0, stderr
+    a = json.loads(stdout)
+    assert len(a["pull_off_force"]) == 3
+    for f in a["pull_off_force"]:
+        assert f == pytest.approx(a["model_pull_off_force"], rel=0.03)
+    with h5py.File(run_file, "r") as f:
+        truth = json.loads(f.attrs["simulation_truth"])
+    for f in a["pull_off_force"]:
+        assert f == pytest.approx(truth["pull_off_force"], rel=0.01)
+    for d in a["rupture_distance"]:
+        assert d == pytest.approx(truth["rupture_gap"], rel=0.02)
+        assert d == pytest.approx(a["model_rupture_distance"], rel=0.03)
+    assert a["units"]["pull_off_force"] == "N" and a["units"]["rupture_distance"] == "m"
+
+
+def test_run_file_is_complete_and_self_describing(run_file):
+    with h5py.File(run_file, "r") as f:
+        assert f.attrs["status"] == "completed"
+        assert f.attrs["protocol"] == "pull-off"
+        for name, grp in f["streams"].items():
+            assert grp.attrs["units"], name
+            assert grp["value"].attrs["units"] and grp["time"].attrs["units"] == "s"
+            assert grp["value"].shape[0] > 1000
+        kinds = [k.decode() for k in f["events"]["kind"]]
+        assert kinds.count("contact") == 3 and kinds.count("rupture") == 3
+        ids = json.loads(f.attrs["instruments"])
+        assert "C-863" in ids["stage"]["idn"] and ids["force"]["stiffness"] == 5.0
+        assert "bench_config" in f.attrs and "[instruments.stage]" in f.attrs["bench_config"]
+        assert json.loads(f.attrs["settings"])["cycles"] == 3
+        assert "json" in f["results"].attrs
+
+
+def test_info_and_runs(run_file):
+    code, out, _ = cli("info", run_file)
+    assert code == 0 and "completed" in out and "force" in out
+    code, out, _ = cli("runs", str(__import__("pathlib").Path(run_file).parent), "--json")
+    rows = json.loads(out)
+    assert rows[0]["status"] == "completed" and rows[0]["duration"] > 5
+
+
+def test_sigint_aborts_cleanly(tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "capillab.daq.cli", "run", "pull-off", "--sim", "--json",
+                             "--out", str(tmp_path), "--no-analyze"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not list(tmp_path.glob("*.h5")):
+        assert time.monotonic() < deadline
+        time.sleep(0.2)
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 1, err
+    result = json.loads(out)
+    assert result["status"] == "aborted"
+    with h5py.File(result["run_file"], "r") as f:
+        assert f.attrs["status"] == "aborted"
+        assert "SIGINT" in f.attrs["reason"]
+        assert f["streams/force/value"].shape[0] > 0
+        assert b"abort" in list(f["events"]["kind"])
+
+
+def test_set_overrides_with_units(tmp_path):
+    code, out, err = cli("run", "pull-off", "--sim", "--json", "--out", str(tmp_path), "--set", "cycles=1",
+                         "--set", "retract_speed=150um/s", "--set", "dwell=0.2s")
+    assert code == 0, err
+    r = json.loads(out)
+    with h5py.File(r["run_file"], "r") as f:
+        s = json.loads(f.attrs["settings"])
+    assert s["cycles"] == 1 and s["retract_speed"] == pytest.approx(150e-6) and s["dwell"] == 0.2
+    assert len(r["analysis"]["pull_off_force"]) == 1
+
+
+def test_force_interlock_fails_the_run_and_keeps_the_data(tmp_path):
+    code, out, err = cli("run", "pull-off", "--sim", "--json", "--out", str(tmp_path), "--set", "cycles=1",
+                         "--set", "force_limit=100uN")
+    assert code == 1
+    r = json.loads(out)
+    assert r["status"] == "failed" and "interlock" in r["reason"]
+    with h5py.File(r["run_file"], "r") as f:
+        assert f.attrs["status"] == "failed"
+        assert f["streams/force/value"].shape[0] > 0
+        assert b"interlock" in list(f["events"]["kind"])
