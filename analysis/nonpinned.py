@@ -155,7 +155,7 @@ def _shoot(solid, gap, theta1, t, P, L, dense=False):
 
     span = 20.0 * (r1 + z1) + 10.0
     sol = solve_ivp(rhs, (0.0, span), (r1, z1, psi0, 0.0, 0.0), events=(hit_plane, pinch, climb),
-                    rtol=1e-10, atol=1e-12, dense_output=dense, method="RK45")
+                    rtol=1e-10, atol=1e-12, dense_output=dense, method="DOP853")
     if sol.status != 1 or len(sol.t_events[0]) == 0:
         return None
     y = sol.y_events[0][0]
@@ -226,11 +226,17 @@ def force_distance(solid, gaps, volume: float, surface_tension: float, theta_sol
     """Menisci along increasing ``gaps`` by continuation; ``None`` once ruptured."""
     out: list[MeniscusSolution | None] = []
     guess = None
+    history: list[tuple[float, tuple]] = []
     ruptured = False
     for gap in gaps:
         if ruptured:
             out.append(None)
             continue
+        if len(history) >= 2:   # secant predictor along the curve
+            (g0, x0), (g1, x1) = history[-2], history[-1]
+            if g1 != g0:
+                f = (float(gap) - g1) / (g1 - g0)
+                guess = tuple(b + f * (b - a) for a, b in zip(x0, x1))
         try:
             sol = solve_meniscus(solid, float(gap), volume, surface_tension, theta_solid,
                                  theta_plane, guess)
@@ -243,6 +249,7 @@ def force_distance(solid, gaps, volume: float, surface_tension: float, theta_sol
                 out.append(None)
                 continue
         guess = sol._x
+        history.append((float(gap), sol._x))
         out.append(sol)
     return out
 

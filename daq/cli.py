@@ -74,6 +74,7 @@ def cmd_run(args) -> int:
     file_settings = file_settings.get("settings", file_settings)
     if not args.sim and not args.bench:
         raise ConfigError("give --bench FILE for real instruments, or --sim for the simulated bench")
+    resolve_settings(proto_cls.SETTINGS, file_settings, overrides, complete=False)
     bench = None
     if args.sim:
         from capillab.simulators.bench import SimulatedBench

@@ -41,8 +41,10 @@ def parse_setting(name: str, spec: Setting, value):
     return parse_quantity(value, spec.unit, f"setting {name}")
 
 
-def resolve_settings(schema: dict[str, Setting], *layers: dict) -> dict:
-    """Defaults, then each layer in order (bench defaults, config file, --set)."""
+def resolve_settings(schema: dict[str, Setting], *layers: dict, complete: bool = True) -> dict:
+    """Defaults, then each layer in order (bench defaults, config file, --set). With
+    ``complete=False`` settings still without a value are allowed (an early check of what
+    the user gave, before the bench supplies its defaults)."""
     out = {k: s.default for k, s in schema.items()}
     for layer in layers:
         for key, value in (layer or {}).items():
@@ -51,7 +53,7 @@ def resolve_settings(schema: dict[str, Setting], *layers: dict) -> dict:
                 raise ConfigError(f"unknown setting {key!r} (known: {known})")
             out[key] = parse_setting(key, schema[key], value)
     missing = [k for k, v in out.items() if v is None]
-    if missing:
+    if missing and complete:
         raise ConfigError(f"settings without a value: {', '.join(missing)}")
     return out
 

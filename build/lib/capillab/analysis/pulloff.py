@@ -1,0 +1,111 @@
+"""Analysis of a pull-off run (seed 5.2.1, 5.4): per cycle the pull-off force (the largest
+attractive force before rupture, as a positive magnitude) and the rupture distance, with
+the separation corrected for the beam deflection; beside them the non-pinned meniscus
+model's pull-off force and rupture distance for the recorded sample (4.2.3, 4.3.3).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import nonpinned
+from .closed_form import israelachvili_force
+from .errors import ModelError
+from .liquids import liquid as find_liquid
+from .runfile import Run
+
+
+def separation(position, deflection, contact_position):
+    """Gap between the solids: stage travel beyond contact minus the beam deflection."""
+    return np.asarray(position) - contact_position - np.asarray(deflection)
+
+
+def analyze_cycles(t, force, deflection, t_pos, position, events) -> list[dict]:
+    """Per-cycle figures from the streams and the contact/retract/rupture events."""
+    pos = np.interp(t, t_pos, position)
+    cycles = sorted({e.cycle for e in events if e.cycle >= 0})
+    out = []
+    for c in cycles:
+        ev = {e.kind: e.time for e in events if e.cycle == c}
+        if "contact" not in ev or "retract" not in ev:
+            continue
+        dwell = (t >= ev["contact"]) & (t <= ev["retract"])
+        if not np.any(dwell):
+            continue
+        contact_position = float(np.median((pos - deflection)[dwell]))
+        end = ev.get("rupture", ev.get("retracted", t[-1]))
+        window = (t >= ev["retract"]) & (t <= end)
+        if not np.any(window):
+            continue
+        i_peak = int(np.argmin(np.where(window, force, np.inf)))
+        gap = separation(pos, deflection, contact_position)
+        row = {"cycle": c, "pull_off_force": float(-force[i_peak]),
+               "pull_off_separation": float(gap[i_peak]), "contact_position": contact_position,
+               "ruptured": "rupture" in ev}
+        if "rupture" in ev:
+            # the bridge breaks where the force jumps back towards zero: the last sample
+            # before the first rise of at least half the largest one, between the peak and the
+            # rupture event (the beam then relaxes over a few samples)
+            idx = np.nonzero(window)[0]
+            idx = idx[idx >= i_peak]
+            if len(idx) > 1:
+                rise = np.diff(force[idx])
+                jump = int(idx[np.nonzero(rise >= 0.5 * rise.max())[0][0]])
+                row["rupture_distance"] = float(gap[jump])
+            else:
+                row["rupture_distance"] = math.nan
+        else:
+            row["rupture_distance"] = math.nan
+        out.append(row)
+    return out
+
+
+def model_for_sample(sample: dict) -> dict:
+    """The meniscus model's pull-off force and rupture distance for the recorded sample."""
+    liq = find_liquid(sample["liquid"])
+    gamma = float(sample.get("surface_tension", liq.surface_tension))
+    radius = float(sample["gripper_radius"])
+    volume = float(sample["volume"])
+    th1 = math.radians(float(sample["theta_gripper_deg"]))
+    th2 = math.radians(float(sample["theta_component_deg"]))
+    sphere = nonpinned.Sphere(radius)
+    out = {"model_israelachvili_force": -israelachvili_force(radius, gamma, th1, th2)}
+    try:
+        sol = nonpinned.solve_meniscus(sphere, 0.0, volume, gamma, th1, th2)
+        out["model_pull_off_force"] = -sol.force
+        out["model_rupture_distance"] = nonpinned.rupture_distance(sphere, volume, gamma, th1, th2)
+    except ModelError as exc:
+        out["model_pull_off_force"] = math.nan
+        out["model_rupture_distance"] = math.nan
+        out["model_error"] = str(exc)
+    return out
+
+
+def analyze_run(run: Run) -> dict:
+    s = run.streams
+    for name in ("force", "deflection", "stage_position"):
+        if name not in s or len(s[name].time) == 0:
+            raise ValueError(f"{run.path}: stream {name!r} is missing or empty")
+    cycles = analyze_cycles(s["force"].time, s["force"].value, s["deflection"].value,
+                            s["stage_position"].time, s["stage_position"].value, run.events)
+    sample = run.meta("sample", {}) or {}
+    result = {
+        "status": run.status,
+        "cycles": len(cycles),
+        "pull_off_force": [c["pull_off_force"] for c in cycles],
+        "rupture_distance": [c["rupture_distance"] for c in cycles],
+        "pull_off_separation": [c["pull_off_separation"] for c in cycles],
+        "contact_position": [c["contact_position"] for c in cycles],
+    }
+    if sample:
+        result.update(model_for_sample(sample))
+    forces = np.array(result["pull_off_force"])
+    if len(forces):
+        result["pull_off_force_mean"] = float(forces.mean())
+        result["pull_off_force_std"] = float(forces.std(ddof=1)) if len(forces) > 1 else 0.0
+    result["units"] = {"pull_off_force": "N", "rupture_distance": "m", "pull_off_separation": "m",
+                       "contact_position": "m", "model_pull_off_force": "N",
+                       "model_rupture_distance": "m", "model_israelachvili_force": "N",
+                       "pull_off_force_mean": "N", "pull_off_force_std": "N"}
+    return result

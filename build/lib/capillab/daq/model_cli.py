@@ -1,0 +1,257 @@
+"""``capillab model NAME ...``: the physics models on their own (issue: analysts sizing a
+gripper or predicting a damping time). Options take SI numbers or quantities with units;
+gaps can be ``start:stop:count``. JSON: SI values, angles in degrees, and a ``units`` map.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from capillab.analysis import axial_dynamics, closed_form, lateral, nonpinned, pinned
+from capillab.analysis.errors import ModelError
+from capillab.analysis.liquids import liquid as find_liquid
+
+from .errors import ConfigError
+from .units import parse_angle, parse_quantity, parse_range
+
+
+def _q(args, name, unit, required=True):
+    value = getattr(args, name)
+    if value is None:
+        if required:
+            raise ConfigError(f"model {args.model}: --{name.replace('_', '-')} is required")
+        return None
+    v = parse_quantity(value, unit, f"--{name.replace('_', '-')}")
+    return v
+
+
+def _gamma(args):
+    if args.surface_tension is not None:
+        return _q(args, "surface_tension", "N/m")
+    if getattr(args, "liquid", None):
+        return find_liquid(args.liquid).surface_tension
+    raise ConfigError(f"model {args.model}: give --surface-tension or --liquid")
+
+
+def _liquid_prop(args, name, attr, unit):
+    if getattr(args, name, None) is not None:
+        return _q(args, name, unit)
+    if getattr(args, "liquid", None):
+        return getattr(find_liquid(args.liquid), attr)
+    raise ConfigError(f"model {args.model}: give --{name} or --liquid")
+
+
+def _angle_rad(args, name, default=None):
+    value = getattr(args, name)
+    if value is None:
+        if default is None:
+            raise ConfigError(f"model {args.model}: --{name.replace('_', '-')} is required")
+        return math.radians(default)
+    deg = parse_angle(value, f"--{name.replace('_', '-')}")
+    if not 0 <= deg <= 180:
+        raise ModelError(f"--{name.replace('_', '-')} must lie between 0 and 180 deg, got {deg:g} deg")
+    return math.radians(deg)
+
+
+def _gaps(args):
+    gaps = parse_range(args.gap, "m", "--gap")
+    if any(g < 0 for g in gaps):
+        raise ModelError("--gap must be >= 0")
+    return gaps
+
+
+def _collapse(rows: list[dict], units: dict) -> dict:
+    if len(rows) == 1:
+        out = dict(rows[0])
+    else:
+        out = {k: [r.get(k) for r in rows] for k in rows[0]}
+    out["units"] = units
+    return out
+
+
+def model_bridge(args) -> dict:
+    R = _q(args, "radius", "m")
+    V = _q(args, "volume", "m^3")
+    g = _gamma(args)
+    if R <= 0:
+        raise ModelError(f"--radius must be positive, got {R:g} m")
+    rows = []
+    for h in _gaps(args):
+        sol = pinned.solve_bridge(R, h, V, g)
+        k = pinned.bridge_stiffness(R, h, V, g)
+        try:
+            par = pinned.parabolic_force(R, h, V, g)
+        except ModelError:
+            par = {"force": math.nan, "stiffness": math.nan}
+        rows.append({"gap": h, "force": sol.force, "laplace_force": sol.laplace_force,
+                     "tension_force": sol.tension_force, "pressure": sol.pressure, "stiffness": k,
+                     "neck_radius": sol.neck_radius, "contact_angle": math.degrees(sol.contact_angle),
+                     "parabolic_force": par["force"], "parabolic_stiffness": par["stiffness"]})
+    return _collapse(rows, {"gap": "m", "force": "N", "laplace_force": "N", "tension_force": "N",
+                            "pressure": "Pa", "stiffness": "N/m", "neck_radius": "m",
+                            "contact_angle": "deg", "parabolic_force": "N", "parabolic_stiffness": "N/m"})
+
+
+def model_sphere_plane(args) -> dict:
+    R = _q(args, "radius", "m")
+    V = _q(args, "volume", "m^3")
+    g = _gamma(args)
+    t1 = _angle_rad(args, "angle_sphere")
+    t2 = _angle_rad(args, "angle_plane", default=math.degrees(t1))
+    sphere = nonpinned.Sphere(R)
+    gaps = _gaps(args)
+    sols = nonpinned.force_distance(sphere, gaps, V, g, t1, t2) if len(gaps) > 1 else None
+    rows = []
+    isr = closed_form.israelachvili_force(R, g, t1, t2)
+    for i, d in enumerate(gaps):
+        if sols is None:
+            try:
+                sol = nonpinned.solve_meniscus(sphere, d, V, g, t1, t2)
+            except ModelError:
+                sol = None
+        else:
+            sol = sols[i]
+        if sol is None:
+            rows.append({"gap": d, "force": 0.0, "laplace_force": 0.0, "tension_force": 0.0,
+                         "pressure": math.nan, "wetting_radius": math.nan, "filling_angle": math.nan,
+                         "israelachvili_force": isr, "ruptured": True})
+            continue
+        rows.append({"gap": d, "force": sol.force, "laplace_force": sol.laplace_force,
+                     "tension_force": sol.tension_force, "pressure": sol.pressure,
+                     "wetting_radius": sol.wetting_radius_solid,
+                     "filling_angle": math.degrees(sol.filling_angle),
+                     "israelachvili_force": isr, "ruptured": False})
+    return _collapse(rows, {"gap": "m", "force": "N", "laplace_force": "N", "tension_force": "N",
+                            "pressure": "Pa", "wetting_radius": "m", "filling_angle": "deg",
+                            "israelachvili_force": "N"})
+
+
+def model_lateral_damping(args) -> dict:
+    a = parse_quantity(args.alpha, "", "--alpha")
+    m = parse_quantity(args.mass_ratio, "", "--mass-ratio")
+    res = lateral.damping_time(a, m)
+    out = {"alpha": a, "mass_ratio": m, "tau_d": res["tau_d"], "regime": res["regime"],
+           "frequency": res["frequency"]}
+    if a > 10:
+        out["fitted_tau_d"] = lateral.fitted_damping_time(a, m)
+    out["units"] = {"tau_d": "1 (units of tau = sqrt(m/k))", "frequency": "rad per tau"}
+    return out
+
+
+def _log_range(text, name):
+    s = str(text)
+    if ":" in s:
+        a, b, n = s.split(":")
+        return list(np.logspace(math.log10(float(a)), math.log10(float(b)), int(n)))
+    return [float(s)]
+
+
+def model_lateral_map(args) -> dict:
+    try:
+        alphas = _log_range(args.alpha, "--alpha")
+        masses = _log_range(args.mass_ratio, "--mass-ratio")
+    except ValueError:
+        raise ConfigError("--alpha and --mass-ratio take a number or start:stop:count") from None
+    grid = lateral.damping_map(alphas, masses)
+    out = {"alpha": alphas, "mass_ratio": masses, "tau_d": grid.tolist(),
+           "units": {"tau_d": "1", "alpha": "1", "mass_ratio": "1"}}
+    if args.out:
+        if args.out.endswith(".png"):
+            import matplotlib
+
+            matplotlib.use("Agg")
+            import matplotlib.pyplot as plt
+
+            fig, ax = plt.subplots(figsize=(6, 4.5))
+            cs = ax.contour(masses, alphas, grid, levels=[1, 1.5, 2, 3, 5, 10, 20, 40])
+            ax.clabel(cs, fmt="%g")
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xlabel("m~ = 2m / (rho S h)")
+            ax.set_ylabel("alpha = 4 nu tau / h^2")
+            ax.set_title("tau_d (seed figure 4.33)")
+            fig.tight_layout()
+            fig.savefig(args.out, dpi=120)
+        else:
+            import json
+
+            with open(args.out, "w") as fh:
+                json.dump(out, fh)
+        out["figure" if args.out.endswith(".png") else "file"] = args.out
+    return out
+
+
+def model_kelvin_voigt(args) -> dict:
+    R = _q(args, "radius", "m")
+    V = _q(args, "volume", "m^3")
+    g = _gamma(args)
+    mu = _liquid_prop(args, "viscosity", "viscosity", "Pa*s")
+    rho = _liquid_prop(args, "density", "density", "kg/m^3")
+    rows = []
+    for h in _gaps(args):
+        kv = axial_dynamics.kelvin_voigt(R, h, V, g, mu, rho)
+        rows.append({"gap": h, "stiffness": kv["stiffness"], "damping": kv["damping"], "mass": kv["mass"],
+                     "resonance_frequency": kv["resonance_frequency"]})
+    return _collapse(rows, {"gap": "m", "stiffness": "N/m", "damping": "N s/m", "mass": "kg",
+                            "resonance_frequency": "Hz"})
+
+
+def model_lateral_stiffness(args) -> dict:
+    size = _q(args, "size", "m")
+    g = _gamma(args)
+    s = _q(args, "shift", "m", required=False) or 0.0
+    rows = []
+    for h in _gaps(args):
+        if args.shape == "circle":
+            k0 = lateral.circular_lateral_stiffness(size, h, g)
+            f = float(lateral.circular_lateral_force(size, h, g, s))
+        else:
+            k0 = lateral.square_lateral_stiffness(size, h, g, 0.0)
+            f = float(lateral.square_lateral_force(size, h, g, s))
+        rows.append({"gap": h, "stiffness": k0, "force": f, "shift": s})
+    return _collapse(rows, {"gap": "m", "stiffness": "N/m", "force": "N", "shift": "m"})
+
+
+MODELS = {
+    "bridge": (model_bridge, "pinned bridge between circular pads (exact, parabolic)"),
+    "sphere-plane": (model_sphere_plane, "non-pinned meniscus between a sphere and a plane"),
+    "lateral-damping": (model_lateral_damping, "tau_d(alpha, m~) of the lateral chip dynamics"),
+    "lateral-map": (model_lateral_map, "the tau_d map over an (alpha, m~) grid"),
+    "kelvin-voigt": (model_kelvin_voigt, "axial k, b, m of a pinned bridge"),
+    "lateral-stiffness": (model_lateral_stiffness, "lateral stiffness of circular or square pads"),
+}
+
+
+def add_parser(sub) -> None:
+    m = sub.add_parser("model", help="evaluate a physics model")
+    m.add_argument("model", choices=sorted(MODELS))
+    for opt in ("radius", "gap", "volume", "surface-tension", "angle-sphere", "angle-plane",
+                "alpha", "mass-ratio", "viscosity", "density", "size", "shift", "liquid", "out"):
+        m.add_argument(f"--{opt}")
+    m.add_argument("--shape", choices=["circle", "square"], default="circle")
+    m.add_argument("--json", action="store_true")
+    m.set_defaults(func=run_model)
+
+
+def run_model(args) -> int:
+    from .cli import print_json
+
+    func, _ = MODELS[args.model]
+    if args.model in ("bridge", "sphere-plane", "kelvin-voigt", "lateral-stiffness") and args.gap is None:
+        raise ConfigError(f"model {args.model}: --gap is required")
+    if args.model in ("lateral-damping", "lateral-map") and (args.alpha is None or args.mass_ratio is None):
+        raise ConfigError(f"model {args.model}: --alpha and --mass-ratio are required")
+    try:
+        result = func(args)
+    except ModelError as exc:
+        raise ConfigError(f"model {args.model}: {exc}") from None
+    if args.json:
+        print_json(result)
+    else:
+        for key, value in result.items():
+            if key == "units":
+                continue
+            unit = result["units"].get(key, "")
+            print(f"{key:>22}: {value} {unit}".rstrip())
+    return 0

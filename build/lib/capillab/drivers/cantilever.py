@@ -1,0 +1,45 @@
+"""A cantilever-beam force sensor: F = stiffness x deflection, from any displacement sensor.
+
+The beam carries the lower solid; its deflection ``d`` (positive towards the upper solid
+with ``sign=+1``) is read by a displacement sensor. The force on the upper solid along +z
+is then -k d: a bridge pulling the beam up is attractive, negative (DESIGN section 8).
+"""
+from __future__ import annotations
+
+from .interfaces import DisplacementSensor
+
+
+class CantileverForceSensor:
+    def __init__(self, sensor: DisplacementSensor, stiffness: float, sign: float = 1.0,
+                 zero: float = 0.0, name: str = "cantilever", stiffness_std: float = 0.0,
+                 calibration: str = ""):
+        if not stiffness > 0:
+            raise ValueError(f"{name}: beam stiffness must be positive, got {stiffness}")
+        self.sensor = sensor
+        self.stiffness = stiffness
+        self.sign = sign
+        self.zero = zero
+        self.name = name
+        self.stiffness_std = stiffness_std
+        self.calibration = calibration
+
+    def deflection(self) -> float:
+        """Beam deflection in m (towards the upper solid positive), zero removed."""
+        return self.sign * (self.sensor.read() - self.zero)
+
+    def force_from_deflection(self, deflection: float) -> float:
+        return -self.stiffness * deflection
+
+    def read_force(self) -> float:
+        return self.force_from_deflection(self.deflection())
+
+    def tare(self, samples: int = 10) -> float:
+        """Set the zero to the mean of ``samples`` raw readings (beam unloaded)."""
+        values = [self.sensor.read() for _ in range(samples)]
+        self.zero = sum(values) / len(values)
+        return self.zero
+
+    def identity(self) -> dict:
+        return {"instrument": self.name, "kind": "cantilever beam", "stiffness": self.stiffness,
+                "stiffness_std": self.stiffness_std, "sign": self.sign, "zero": self.zero,
+                "calibration": self.calibration, "sensor": self.sensor.identity()}

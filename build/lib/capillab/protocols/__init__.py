@@ -1,0 +1,16 @@
+"""Experiment procedures, written against instrument interfaces and the run context.
+
+Each module defines a protocol class with NAME, BENCH (the simulated bench it runs on),
+SETTINGS (the schema), STREAMS (channel -> units), ``run(ctx)`` and ``analyze(run)``.
+"""
+from __future__ import annotations
+
+import importlib
+
+PROTOCOLS = {"pull-off": "pull_off"}
+
+
+def load(name: str):
+    """The protocol class called ``name``; KeyError if there is none."""
+    module = PROTOCOLS[name]
+    return importlib.import_module(f"capillab.protocols.{module}").PROTOCOL

@@ -1,0 +1,133 @@
+"""Simulated benches and single instruments, and the bench config (TOML) that reaches them.
+
+``SimulatedBench.start("pull-off")`` builds the world, serves each instrument on its own
+transport (LK-G3000 on a pty, C-863 and E-709 on TCP) and returns the bench config.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .keyence_sim import KeyenceLKGSim
+from .pi_sim import PIGCSSim
+from .server import PtyServer, TcpServer
+from .world import PullOffWorld, PullOffWorldConfig
+
+BENCHES = {
+    "pull-off": "sphere gripper on an M-126/C-863 stage (+ P-528/E-709), component on a "
+                "cantilever beam read by an LK-G10/LK-G3000 (pty)",
+}
+INSTRUMENTS = {
+    "keyence-lkg3000": "Keyence LK-G3000 + LK-G10 head (serial: pty, or tcp)",
+    "keyence-lkg5000": "Keyence LK-G5000 variant (serial: pty, or tcp)",
+    "pi-c863": "PI C-863 Mercury with an M-126 stage, GCS 2.0 (tcp)",
+    "pi-e709": "PI E-709 with a P-528 stage, GCS 2.0 (tcp)",
+}
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def to_toml(tables: dict) -> str:
+    """Write nested dicts of scalars as TOML tables (enough for bench configs)."""
+    lines: list[str] = []
+
+    def emit(prefix, table):
+        scalars = {k: v for k, v in table.items() if not isinstance(v, dict)}
+        if scalars or not table:
+            lines.append(f"[{prefix}]")
+            lines.extend(f"{k} = {_toml_value(v)}" for k, v in scalars.items())
+            lines.append("")
+        for k, v in table.items():
+            if isinstance(v, dict):
+                emit(f"{prefix}.{k}", v)
+
+    for name, table in tables.items():
+        emit(name, table)
+    return "\n".join(lines)
+
+
+@dataclass
+class SimulatedBench:
+    world: object
+    servers: list = field(default_factory=list)
+    config: dict = field(default_factory=dict)
+
+    @property
+    def toml(self) -> str:
+        return to_toml(self.config)
+
+    def stop(self) -> None:
+        for s in self.servers:
+            s.stop()
+
+    @classmethod
+    def start(cls, name: str, listen: str | None = None, world_config: dict | None = None,
+              host: str = "127.0.0.1") -> "SimulatedBench":
+        cfg = PullOffWorldConfig(**(world_config or {}))
+        world = PullOffWorld(cfg)
+        if name == "pull-off":
+            return cls._pull_off(world, host)
+        if name in INSTRUMENTS:
+            return cls._single(world, name, listen, host)
+        raise KeyError(name)
+
+    @classmethod
+    def _pull_off(cls, world, host):
+        cfg = world.cfg
+        lkg = PtyServer(KeyenceLKGSim(world))
+        coarse = TcpServer(PIGCSSim(world, world.stage, "C-863", reference_position=cfg.stage_start),
+                           host=host)
+        fine = TcpServer(PIGCSSim(world, world.fine, "E-709"), host=host)
+        config = {
+            "bench": {"name": "pull-off", "simulated": True},
+            "instruments": {
+                "beam_sensor": {"driver": "keyence-lkg3000", "url": lkg.url, "output": 1},
+                "stage": {"driver": "pi-gcs2", "model": "C-863", "url": coarse.url},
+                "fine_stage": {"driver": "pi-gcs2", "model": "E-709", "url": fine.url},
+                "force": {"driver": "cantilever", "sensor": "beam_sensor",
+                          "stiffness": cfg.beam_stiffness, "sign": 1.0,
+                          "calibration": "simulated beam, stiffness exact"},
+            },
+            "roles": {"force": "force", "stage": "stage", "fine_stage": "fine_stage"},
+            "sample": {"gripper": "sphere", "gripper_radius": cfg.sphere_radius,
+                       "liquid": cfg.liquid, "volume": cfg.volume,
+                       "theta_gripper_deg": cfg.theta_sphere_deg,
+                       "theta_component_deg": cfg.theta_plane_deg},
+            "protocol": {"approach_start": cfg.contact_position + 0.45e-3,
+                         "approach_limit": cfg.contact_position - 0.3e-3},
+        }
+        return cls(world, [lkg, coarse, fine], config)
+
+    @classmethod
+    def _single(cls, world, name, listen, host):
+        port = 0
+        if listen:
+            if not listen.startswith("tcp://") and listen != "pty":
+                raise ValueError(f"--listen takes tcp://HOST:PORT or pty, got {listen!r}")
+            if listen.startswith("tcp://"):
+                hostport = listen[len("tcp://"):]
+                host, _, p = hostport.rpartition(":")
+                port = int(p)
+        if name.startswith("keyence"):
+            inst = KeyenceLKGSim(world, variant=name.split("-")[1])
+            server = PtyServer(inst) if not listen or listen == "pty" else TcpServer(inst, host, port)
+            driver = {"driver": name, "url": server.url if isinstance(server, PtyServer)
+                      else f"serial+socket://{server.host}:{server.port}"}
+        else:
+            if listen == "pty":
+                raise ValueError("PI controllers are served over tcp")
+            if name == "pi-c863":
+                inst = PIGCSSim(world, world.stage, "C-863", reference_position=world.cfg.stage_start)
+            else:
+                inst = PIGCSSim(world, world.fine, "E-709")
+            server = TcpServer(inst, host, port)
+            driver = {"driver": "pi-gcs2", "model": "C-863" if name == "pi-c863" else "E-709",
+                      "url": server.url}
+        config = {"bench": {"name": name, "simulated": True}, "instruments": {name: driver}}
+        return cls(world, [server], config)
