@@ -25,6 +25,13 @@ def _now_iso() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds")
 
 
+def _concat(items: list) -> np.ndarray:
+    """Scalars and blocks appended to one buffer, as one float64 array."""
+    if not any(isinstance(x, np.ndarray) for x in items):
+        return np.asarray(items, dtype=float)
+    return np.concatenate([np.atleast_1d(np.asarray(x, dtype=float)) for x in items])
+
+
 def unique_run_path(out_dir: str | Path, protocol: str) -> Path:
     """A new file name that never overwrites an existing run."""
     out = Path(out_dir)
@@ -53,6 +60,9 @@ class RunRecorder:
         self._last_flush = time.monotonic()
         self.t0 = time.monotonic()
         self.closed = False
+        from .taps import Taps
+
+        self.taps = Taps()
         f = h5py.File(self.path, "w", libver="latest")
         f.attrs["format"] = "capillab-run"
         f.attrs["format_version"] = FORMAT_VERSION
@@ -63,6 +73,7 @@ class RunRecorder:
         f.attrs["end_time"] = ""
         f.attrs["reason"] = ""
         f.attrs["clock"] = "monotonic seconds since start_time"
+        f.attrs["clock_origin_monotonic"] = self.t0
         for key, value in metadata.items():
             f.attrs[key] = value if isinstance(value, str) else json.dumps(value, default=float)
         g = f.create_group("streams")
@@ -89,19 +100,26 @@ class RunRecorder:
             ts, vs = self._buffers[stream]
             ts.append(t)
             vs.append(value)
+        self.taps.feed(stream, (t,), (value,))
         self.maybe_flush()
 
     def record_block(self, stream: str, times, values) -> None:
+        """A block of samples (numpy arrays are kept as arrays: no per-sample Python work)."""
+        times = np.asarray(times, dtype=float)
+        values = np.asarray(values, dtype=float)
         with self._lock:
             ts, vs = self._buffers[stream]
-            ts.extend(np.asarray(times, dtype=float).tolist())
-            vs.extend(np.asarray(values, dtype=float).tolist())
+            ts.append(times)
+            vs.append(values)
+        self.taps.feed(stream, times, values)
         self.maybe_flush()
 
     def event(self, kind: str, t: float | None = None, cycle: int = -1, detail: str = "") -> None:
         with self._lock:
-            self._events.append((self.clock() if t is None else t, kind.encode()[:24], cycle,
-                                 detail.encode("utf-8", "replace")[:232]))
+            row = (self.clock() if t is None else t, kind.encode()[:24], cycle,
+                   detail.encode("utf-8", "replace")[:232])
+            self._events.append(row)
+        self.taps.feed_event(row)
         self.flush()
 
     def maybe_flush(self) -> None:
@@ -117,10 +135,11 @@ class RunRecorder:
                 if not ts:
                     continue
                 for key, data in (("time", ts), ("value", vs)):
+                    arr = _concat(data)
                     ds = f["streams"][name][key]
                     n = ds.shape[0]
-                    ds.resize((n + len(data),))
-                    ds[n:] = np.asarray(data, dtype=float)
+                    ds.resize((n + len(arr),))
+                    ds[n:] = arr
                     ds.flush()
                 ts.clear()
                 vs.clear()

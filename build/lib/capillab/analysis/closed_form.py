@@ -121,3 +121,19 @@ def fluidic_leg_stability(p0: float, s: float, surface_tension: float, n_moles: 
     (4.97): stable above 1 (numerical border) and above 128 / (27 pi) (analytic, 4.98)."""
     sigma = p0 ** 2 * s ** 4 / (surface_tension * n_moles * R_GAS * temperature)
     return {"sigma": sigma, "stable": sigma > 1.0, "stable_analytic": sigma > 128.0 / (27.0 * math.pi)}
+
+
+def soulie_force(r1: float, r2: float, surface_tension: float, theta: float, gap, volume: float):
+    """Soulie's empirical sphere/sphere law (6.13), F = pi gamma sqrt(R1 R2) [c + exp(a h/R2 + b)]
+    with a, b, c functions of V/R2^3 and theta (rad); returned as the force on the upper
+    sphere (negative: attractive), log being the natural logarithm."""
+    _positive("sphere radius 1", r1)
+    _positive("sphere radius 2", r2)
+    _positive("volume", volume)
+    _angle("contact angle", theta)
+    q = volume / r2 ** 3
+    a = -1.1 * q ** -0.53
+    b = (-0.148 * math.log(q) - 0.96) * theta ** 2 - 0.0082 * math.log(q) + 0.48
+    c = 0.0018 * math.log(q) + 0.078
+    h = np.asarray(gap, dtype=float)
+    return -math.pi * surface_tension * math.sqrt(r1 * r2) * (c + np.exp(a * h / r2 + b))

@@ -158,7 +158,11 @@ def model_lateral_map(args) -> dict:
            "units": {"tau_d": "1", "alpha": "1", "mass_ratio": "1"}}
     if args.out:
         if args.out.endswith(".png"):
-            import matplotlib
+            try:
+                import matplotlib
+            except ImportError:
+                raise ConfigError("--out FILE.png needs matplotlib (pip install 'capillab[plot]'); "
+                                  "a .json FILE needs nothing more") from None
 
             matplotlib.use("Agg")
             import matplotlib.pyplot as plt

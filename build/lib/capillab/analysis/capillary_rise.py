@@ -1,0 +1,82 @@
+"""Capillary rise in a tube (seed 6.9): Jurin's height (6.14) and the 1D Newton equation
+(6.17) R^2 rho (h h'' + h'^2) = 2 R gamma cos(theta_d) - R^2 rho g h - 8 mu h h',
+with a dynamic contact angle theta_d(Ca), Ca = mu h' / gamma (6.9.2).
+
+Dynamic-angle laws (the seed compares them in figure 6.44; their forms are the published
+ones, not given in the seed's text):
+- ``static``: theta_d = theta_s;
+- ``hoffman-voinov-tanner``: theta_d^3 - theta_s^3 = c_T Ca, c_T = 72 (Tanner's law 6.15);
+- ``jiang``: (cos theta_s - cos theta_d) / (1 + cos theta_s) = tanh(4.96 Ca^0.702);
+- ``bracke``: (cos theta_s - cos theta_d) / (1 + cos theta_s) = 2 Ca^0.5;
+- ``kistler``: theta_d = f_H(Ca + f_H^-1(theta_s)), f_H(x) = arccos(1 - 2 tanh(5.16 (x / (1 + 1.31 x^0.99))^0.706)).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+from .closed_form import G, jurin_height
+from .errors import ModelError
+
+LAWS = ("static", "hoffman-voinov-tanner", "jiang", "bracke", "kistler")
+
+
+def _hoffman(x: float) -> float:
+    x = max(x, 0.0)
+    return math.acos(1.0 - 2.0 * math.tanh(5.16 * (x / (1.0 + 1.31 * x ** 0.99)) ** 0.706))
+
+
+def _hoffman_inverse(theta: float) -> float:
+    if theta <= 0:
+        return 0.0
+    return brentq(lambda x: _hoffman(x) - theta, 0.0, 1e6, xtol=1e-14)
+
+
+def dynamic_angle(theta_s: float, ca: float, law: str = "hoffman-voinov-tanner") -> float:
+    """Dynamic (advancing) contact angle in rad for the capillary number ``ca`` >= 0."""
+    if not 0 <= theta_s <= math.pi:
+        raise ModelError(f"static contact angle must lie between 0 and 180 deg, got {math.degrees(theta_s):g}")
+    ca = max(ca, 0.0)
+    if law == "static":
+        return theta_s
+    if law == "hoffman-voinov-tanner":
+        return min((theta_s ** 3 + 72.0 * ca) ** (1.0 / 3.0), math.pi)
+    if law in ("jiang", "bracke"):
+        rhs = math.tanh(4.96 * ca ** 0.702) if law == "jiang" else min(2.0 * math.sqrt(ca), 1.0)
+        c = math.cos(theta_s) - rhs * (1.0 + math.cos(theta_s))
+        return math.acos(max(-1.0, min(1.0, c)))
+    if law == "kistler":
+        return _hoffman(ca + _hoffman_inverse(theta_s))
+    raise ModelError(f"unknown dynamic contact-angle law {law!r} (known: {', '.join(LAWS)})")
+
+
+def rise(radius: float, surface_tension: float, density: float, viscosity: float,
+         theta_s: float, t_end: float, law: str = "static", h0: float | None = None,
+         points: int = 400, g: float = G) -> dict:
+    """Integrate (6.17) from a small initial height h0 at rest; returns t, h, h' and theta_d."""
+    for name, v in (("tube radius", radius), ("surface tension", surface_tension),
+                    ("density", density), ("viscosity", viscosity), ("duration", t_end)):
+        if not v > 0:
+            raise ModelError(f"{name} must be positive, got {v!r}")
+    h_inf = jurin_height(radius, surface_tension, density, theta_s, g)
+    if h_inf <= 0:
+        raise ModelError("the liquid does not rise (contact angle >= 90 deg)")
+    h0 = h0 if h0 is not None else 1e-3 * h_inf
+    R, rho, mu, gam = radius, density, viscosity, surface_tension
+
+    def rhs(t, y):
+        h, v = y
+        th = dynamic_angle(theta_s, mu * max(v, 0.0) / gam, law)
+        acc = (2 * R * gam * math.cos(th) - R * R * rho * g * h - 8 * mu * h * v) / (R * R * rho * h) - v * v / h
+        return [v, acc]
+
+    t = np.linspace(0.0, t_end, points)
+    sol = solve_ivp(rhs, (0.0, t_end), [h0, 0.0], t_eval=t, method="LSODA", rtol=1e-8, atol=1e-12)
+    if not sol.success:
+        raise ModelError(f"capillary-rise integration failed: {sol.message}")
+    theta = [dynamic_angle(theta_s, mu * max(v, 0.0) / gam, law) for v in sol.y[1]]
+    return {"time": sol.t, "height": sol.y[0], "velocity": sol.y[1], "theta_d": np.array(theta),
+            "jurin_height": h_inf}
