@@ -177,3 +177,20 @@ def test_model_out_of_domain_exits_2(args, message):
     code, out, err = run_cli("model", *args)
     assert code == 2
     assert message in one_clean_line(err)
+
+
+def test_model_meniscus_cone_over_a_cavity():
+    code, out, err = run_cli("model", "meniscus", "--solid", "cone", "--half-angle", "50", "--lower", "cavity",
+                             "--cavity-angle", "60", "--cavity-radius", "0.4mm", "--gap", "10um:40um:4",
+                             "--volume", "1e-10", "--surface-tension", "0.072", "--angle-sphere", "30", "--json")
+    assert code == 0, err
+    r = json.loads(out)
+    assert len(r["force"]) == 4 and all(f < 0 for f in r["force"])
+
+
+def test_model_meniscus_too_little_liquid_for_the_cavity_is_ruptured():
+    # 2 nL cannot fill a 39 nL cavity: no bridge reaches the cone
+    code, out, _ = run_cli("model", "meniscus", "--solid", "cone", "--half-angle", "50", "--lower", "cavity",
+                           "--cavity-angle", "60", "--cavity-radius", "0.4mm", "--gap", "10um", "--volume", "2e-12",
+                           "--surface-tension", "0.072", "--angle-sphere", "30", "--json")
+    assert code == 0 and json.loads(out)["ruptured"] is True

@@ -124,3 +124,48 @@ def test_fluidic_leg_stability_border():
     s = cf.fluidic_leg_stability(1e5, 1e-3, 0.072, 1e-9, 293)
     assert s["sigma"] == pytest.approx(1e10 * 1e-12 / (0.072 * 1e-9 * 8.314462618 * 293))
     assert s["stable"] == (s["sigma"] > 1)
+
+
+def test_every_slice_gives_the_same_force():
+    """(4.32): the force on the slice through the upper triple line equals the force on the
+    slice through the lower one, for every solid pair."""
+    cases = [
+        (n.Sphere(RS), None, 30e-6, 5e-11),
+        (n.Cone(math.radians(50)), None, 20e-6, 2e-12),
+        (n.TruncatedCone(math.radians(45), 0.2e-3), None, 50e-6, 1e-11),
+        (n.Sphere(RS), n.ConicalCavity(math.radians(60), 0.4e-3), 10e-6, 5e-11),
+    ]
+    for solid, lower, gap, v in cases:
+        s = n.solve_meniscus(solid, gap, v, GAMMA, TH, math.radians(50), lower=lower)
+        assert s.force == pytest.approx(s.plane_force, rel=1e-6), type(solid).__name__
+
+
+def test_two_planes_at_90_degrees_make_the_cylinder():
+    r, h = 1e-3, 100e-6
+    s = n.solve_meniscus(n.FlatPunch(r), h, math.pi * r * r * h, GAMMA, math.pi / 2, math.pi / 2)
+    assert s.wetting_radius_solid == pytest.approx(r, rel=1e-6)
+    assert s.force == pytest.approx(-math.pi * r * GAMMA, rel=1e-6)
+    assert s.pressure == pytest.approx(GAMMA / r, rel=1e-6)
+
+
+def test_two_wetting_planes_pull_harder_than_the_cylinder():
+    r, h = 1e-3, 100e-6
+    s = n.solve_meniscus(n.FlatPunch(r), h, math.pi * r * r * h, GAMMA, math.radians(30), math.radians(30))
+    assert s.force < -math.pi * s.wetting_radius_solid * GAMMA
+
+
+def test_tiny_cavity_approaches_the_plane_with_its_volume_removed():
+    v, gap = 5e-11, 20e-6
+    cav = n.ConicalCavity(math.radians(45), 20e-6)
+    v_cav = math.pi * cav.rim ** 2 * cav.depth / 3
+    with_cavity = n.solve_meniscus(n.Sphere(RS), gap, v, GAMMA, TH, TH, lower=cav)
+    flat = n.solve_meniscus(n.Sphere(RS), gap, v - v_cav, GAMMA, TH, TH)
+    assert with_cavity.force == pytest.approx(flat.force, rel=1e-6)
+
+
+def test_energetic_equivalence_over_a_cavity():
+    sphere, cav, v, d, eps = n.Sphere(RS), n.ConicalCavity(math.radians(60), 0.4e-3), 5e-11, 30e-6, 1e-9
+    w = lambda gap: n.interfacial_energy(sphere, n.solve_meniscus(sphere, gap, v, GAMMA, TH, TH, lower=cav),
+                                         GAMMA, TH, TH, lower=cav)
+    energetic = -(w(d + eps) - w(d - eps)) / (2 * eps)
+    assert energetic == pytest.approx(n.solve_meniscus(sphere, d, v, GAMMA, TH, TH, lower=cav).force, rel=1e-4)
