@@ -105,8 +105,8 @@ def cmd_run(args) -> int:
                 metadata["liquid"] = liquid(sample["liquid"]).as_dict()
             except ValueError as exc:
                 raise ConfigError(f"bench config [sample]: {exc}") from None
-        recorder = RunRecorder(path, proto_cls.NAME, metadata, proto_cls.STREAMS)
-        instruments = Instruments(bench_config)
+        recorder = RunRecorder(path, proto_cls.NAME, metadata, protocol.streams())
+        instruments = Instruments(bench_config, in_process=bench.in_process if bench else None)
         status, reason, result = "failed", "", None
         try:
             try:

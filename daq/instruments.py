@@ -5,16 +5,23 @@
 """
 from __future__ import annotations
 
+from capillab.drivers.analog_sensors import FemtoToolsFTS270, KeyenceLC2440
 from capillab.drivers.cantilever import CantileverForceSensor
 from capillab.drivers.errors import InstrumentError
 from capillab.drivers.keyence_lkg import KeyenceLKG
 from capillab.drivers.pi_gcs import PIGCS2
 from capillab.drivers.transport import open_transport
+from capillab.drivers.voltage_input import NIDaqVoltageInput, ScpiDmm
 
 from .errors import ConfigError
 from .units import parse_quantity
 
-DRIVERS = ("keyence-lkg3000", "keyence-lkg5000", "pi-gcs2", "cantilever")
+DRIVERS = ("keyence-lkg3000", "keyence-lkg5000", "pi-gcs2", "cantilever", "ft-s270", "lc-2440",
+           "nidaq", "scpi-dmm", "simulated-ai")
+#: drivers built on another instrument of the bench (named by ``sensor`` or ``input``)
+_ON_OTHER = {"cantilever": "sensor", "ft-s270": "input", "lc-2440": "input"}
+#: drivers with no transport URL
+_NO_URL = {"nidaq", "simulated-ai"}
 
 
 def validate_bench(config: dict) -> None:
@@ -28,13 +35,20 @@ def validate_bench(config: dict) -> None:
         if driver not in DRIVERS:
             raise ConfigError(f"bench config: instruments.{name}.driver {driver!r} is not one of "
                               f"{', '.join(DRIVERS)}")
-        if driver == "cantilever":
-            if spec.get("sensor") not in insts:
-                raise ConfigError(f"bench config: instruments.{name}.sensor must name another instrument")
-            if "stiffness" not in spec:
-                raise ConfigError(f"bench config: instruments.{name} needs a stiffness (N/m)")
-            parse_quantity(spec["stiffness"], "N/m", f"instruments.{name}.stiffness")
-        elif not isinstance(spec.get("url"), str):
+        if driver in _ON_OTHER:
+            key = _ON_OTHER[driver]
+            if spec.get(key) not in insts or spec.get(key) == name:
+                raise ConfigError(f"bench config: instruments.{name}.{key} must name another instrument")
+            if driver == "cantilever":
+                if "stiffness" not in spec:
+                    raise ConfigError(f"bench config: instruments.{name} needs a stiffness (N/m)")
+                parse_quantity(spec["stiffness"], "N/m", f"instruments.{name}.stiffness")
+            if driver == "ft-s270" and "sensitivity" not in spec:
+                raise ConfigError(f"bench config: instruments.{name} needs the certificate's sensitivity (V/N)")
+        elif driver == "nidaq":
+            if not isinstance(spec.get("channels"), list) or not spec["channels"]:
+                raise ConfigError(f"bench config: instruments.{name}.channels must list physical channels")
+        elif driver not in _NO_URL and not isinstance(spec.get("url"), str):
             raise ConfigError(f"bench config: instruments.{name} needs a url")
     for role, name in (config.get("roles") or {}).items():
         if name not in insts:
@@ -44,20 +58,40 @@ def validate_bench(config: dict) -> None:
 class Instruments:
     """Opens every instrument of a bench config; ``close()`` closes them all."""
 
-    def __init__(self, config: dict):
+    def __init__(self, config: dict, in_process: dict | None = None):
         validate_bench(config)
         self.config = config
+        self.in_process = in_process or {}
         self.by_name: dict[str, object] = {}
         self.roles = dict(config.get("roles") or {})
 
     def connect(self) -> None:
         insts = self.config["instruments"]
-        order = sorted(insts, key=lambda n: insts[n]["driver"] == "cantilever")
+        order = sorted(insts, key=lambda n: insts[n]["driver"] in _ON_OTHER)
         for name in order:
             self.by_name[name] = self._open(name, insts[name])
 
     def _open(self, name: str, spec: dict):
         driver = spec["driver"]
+        if driver == "simulated-ai":
+            if name not in self.in_process:
+                raise ConfigError(f"instruments.{name}: a simulated-ai exists only inside 'capillab run --sim'")
+            return self.in_process[name]
+        if driver == "nidaq":
+            return NIDaqVoltageInput(list(spec["channels"]), name=name,
+                                     v_range=float(spec.get("range", 10.0)),
+                                     terminal=str(spec.get("terminal", "RSE")))
+        if driver == "ft-s270":
+            return FemtoToolsFTS270(
+                self.by_name[spec["input"]], channel=int(spec.get("channel", 0)),
+                sensitivity=parse_quantity(spec["sensitivity"], "V/N", f"instruments.{name}.sensitivity"),
+                zero=parse_quantity(spec.get("zero", 2.5), "V", f"instruments.{name}.zero"),
+                sign=float(spec.get("sign", 1.0)), name=name, certificate=str(spec.get("certificate", "")))
+        if driver == "lc-2440":
+            return KeyenceLC2440(
+                self.by_name[spec["input"]], channel=int(spec.get("channel", 0)),
+                scale=parse_quantity(spec.get("scale", 0.3e-3), "m/V", f"instruments.{name}.scale"),
+                offset=parse_quantity(spec.get("offset", 0.0), "m", f"instruments.{name}.offset"), name=name)
         if driver == "cantilever":
             return CantileverForceSensor(
                 self.by_name[spec["sensor"]], parse_quantity(spec["stiffness"], "N/m", name),
@@ -70,6 +104,8 @@ class Instruments:
             if driver.startswith("keyence"):
                 return KeyenceLKG(transport, name=name, variant=driver.split("-")[1],
                                   output=int(spec.get("output", 1)))
+            if driver == "scpi-dmm":
+                return ScpiDmm(transport, name=name, channel=str(spec.get("channel", name)))
             return PIGCS2(transport, name=name, model=str(spec.get("model", "C-863")),
                           axis=spec.get("axis"), address=spec.get("address"),
                           unit_scale=spec.get("unit_scale"))

@@ -21,11 +21,9 @@ class RingBuffer:
     def extend(self, times, values) -> None:
         times = np.asarray(times, dtype=float).ravel()
         values = np.asarray(values, dtype=float).ravel()
-        if len(times) > self.capacity:
-            times, values = times[-self.capacity:], values[-self.capacity:]
-            skipped = len(np.asarray(times)) - self.capacity
-        else:
-            skipped = 0
+        skipped = max(0, len(times) - self.capacity)
+        if skipped:
+            times, values = times[skipped:], values[skipped:]
         with self._lock:
             start = (self._n + skipped) % self.capacity
             n = len(times)

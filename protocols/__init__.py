@@ -1,13 +1,14 @@
 """Experiment procedures, written against instrument interfaces and the run context.
 
 Each module defines a protocol class with NAME, BENCH (the simulated bench it runs on),
-SETTINGS (the schema), STREAMS (channel -> units), ``run(ctx)`` and ``analyze(run)``.
+SETTINGS (the schema), ``streams()`` (channel -> units), ``run(ctx)``, ``analyze(run)`` and
+``summary(result)``; optionally ``hold``/``idle``/``resume`` for pauses.
 """
 from __future__ import annotations
 
 import importlib
 
-PROTOCOLS = {"pull-off": "pull_off"}
+PROTOCOLS = {"pull-off": "pull_off", "stream": "stream"}
 
 
 def load(name: str):

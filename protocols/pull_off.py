@@ -31,14 +31,19 @@ class PullOff:
         "tare": Setting(True, kind=bool, help="zero the force sensor before the first cycle"),
     }
 
+    def streams(self) -> dict:
+        return dict(self.STREAMS)
+
     def __init__(self, settings: dict):
         self.s = settings
+        self._move = None          # (target, velocity) of the move in progress, for resume
+        self._stage = self._force = None
         if settings["approach_limit"] >= settings["approach_start"]:
             from capillab.daq.errors import ConfigError
             raise ConfigError("approach_limit must lie below approach_start")
 
     # --- helpers --------------------------------------------------------------------------
-    def _sample(self, ctx, force_sensor, stage):
+    def _sample(self, ctx, force_sensor, stage, check: bool = True):
         t = ctx.clock()
         if hasattr(force_sensor, "deflection"):
             d = force_sensor.deflection()
@@ -51,22 +56,46 @@ class PullOff:
         ctx.record("stage_position", ctx.clock(), p)
         if abs(f) > self.s["force_limit"]:
             stage.stop()
-            ctx.event("interlock", detail=f"force {f:.4g} N beyond the {self.s['force_limit']:.4g} N limit")
-            raise RunFailed(f"force interlock: {f:.4g} N beyond {self.s['force_limit']:.4g} N; motion stopped")
-        ctx.checkpoint()
+            t_stop = ctx.clock()
+            ctx.event("interlock", detail=f"force {f:.4g} N beyond the {self.s['force_limit']:.4g} N limit; "
+                      f"crossing sample t={t:.6f} s, stop sent t={t_stop:.6f} s, "
+                      f"delay {1e3 * (t_stop - t):.1f} ms", t=t_stop)
+            raise RunFailed(f"force interlock: {f:.4g} N beyond {self.s['force_limit']:.4g} N; motion "
+                            f"stopped {1e3 * (t_stop - t):.1f} ms after the crossing sample")
+        if check:
+            ctx.checkpoint()
         return f, p
 
-    def _travel(self, ctx, stage, force_sensor, target):
-        stage.set_velocity(self.s["travel_speed"])
+    def _move_to(self, stage, target, velocity):
+        self._move = (target, velocity)
+        stage.set_velocity(velocity)
         stage.move_to(target)
+
+    # --- pause: hold where we are, keep recording, carry on ----------------------------------
+    def hold(self, ctx):
+        self._stage.halt()
+
+    def idle(self, ctx):
+        self._sample(ctx, self._force, self._stage, check=False)
+
+    def resume(self, ctx):
+        if self._move is not None:
+            target, velocity = self._move
+            self._stage.set_velocity(velocity)
+            self._stage.move_to(target)
+
+    def _travel(self, ctx, stage, force_sensor, target):
+        self._move_to(stage, target, self.s["travel_speed"])
         while not stage.on_target():
             self._sample(ctx, force_sensor, stage)
+        self._move = None
 
     # --- the sequence ---------------------------------------------------------------------
     def run(self, ctx) -> None:
         s = self.s
         force_sensor = ctx.role("force")
         stage = ctx.role("stage")
+        self._stage, self._force = stage, force_sensor
         lo, hi = stage.limits()
         for key in ("approach_start", "approach_limit"):
             if not lo <= s[key] <= hi:
@@ -84,15 +113,16 @@ class PullOff:
         sample = ctx.sample
         ctx.prompt(f"dispense {sample.get('volume', '?')} m^3 of {sample.get('liquid', '?')} on the gripper")
         for cycle in range(s["cycles"]):
+            ctx.progress(cycle, s["cycles"], "cycles")
             self._cycle(ctx, cycle, stage, force_sensor)
+        ctx.progress(s["cycles"], s["cycles"], "cycles")
         ctx.event("step", detail="back to the approach start")
         self._travel(ctx, stage, force_sensor, s["approach_start"])
 
     def _cycle(self, ctx, cycle, stage, force_sensor):
         s = self.s
         ctx.event("approach", cycle)
-        stage.set_velocity(s["approach_speed"])
-        stage.move_to(s["approach_limit"])
+        self._move_to(stage, s["approach_limit"], s["approach_speed"])
         bridged = False
         f_min = float("inf")
         while True:
@@ -103,6 +133,7 @@ class PullOff:
             f_min = min(f_min, f)
             if f > f_min + s["contact_force"] and (bridged or f > s["contact_force"]):
                 stage.halt()
+                self._move = None
                 ctx.event("contact", cycle, f"force {f:.4g} N at stage {p:.7g} m")
                 break
             if stage.on_target():
@@ -113,8 +144,7 @@ class PullOff:
         while ctx.clock() < end:
             self._sample(ctx, force_sensor, stage)
         ctx.event("retract", cycle)
-        stage.set_velocity(s["retract_speed"])
-        stage.move_to(min(contact_stage + s["retract_distance"], stage.limits()[1]))
+        self._move_to(stage, min(contact_stage + s["retract_distance"], stage.limits()[1]), s["retract_speed"])
         peak = 0.0
         ruptured = False
         while not stage.on_target():
@@ -123,6 +153,7 @@ class PullOff:
             if not ruptured and peak > s["jump_in_force"] and -f < s["rupture_force"]:
                 ruptured = True
                 ctx.event("rupture", cycle, f"after a peak of {peak:.4g} N, stage {p:.7g} m")
+        self._move = None
         if not ruptured:
             ctx.event("no-rupture", cycle, f"bridge still holds {-f:.4g} N at the end of the retract")
         ctx.event("retracted", cycle)

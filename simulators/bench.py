@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from .keyence_sim import KeyenceLKGSim
 from .pi_sim import PIGCSSim
 from .server import PtyServer, TcpServer
@@ -16,6 +18,8 @@ from .world import PullOffWorld, PullOffWorldConfig
 BENCHES = {
     "pull-off": "sphere gripper on an M-126/C-863 stage (+ P-528/E-709), component on a "
                 "cantilever beam read by an LK-G10/LK-G3000 (pty)",
+    "stream": "a buffered analog-input card with two channels: a 10 Hz sine (ai0) and an "
+              "FT-S270 on the world's bridge (ai1); in-process only (run --sim)",
 }
 INSTRUMENTS = {
     "keyence-lkg3000": "Keyence LK-G3000 + LK-G10 head (serial: pty, or tcp)",
@@ -57,6 +61,7 @@ class SimulatedBench:
     world: object
     servers: list = field(default_factory=list)
     config: dict = field(default_factory=dict)
+    in_process: dict = field(default_factory=dict)
 
     @property
     def toml(self) -> str:
@@ -73,6 +78,8 @@ class SimulatedBench:
         world = PullOffWorld(cfg)
         if name == "pull-off":
             return cls._pull_off(world, host)
+        if name == "stream":
+            return cls._stream(world)
         if name in INSTRUMENTS:
             return cls._single(world, name, listen, host)
         raise KeyError(name)
@@ -103,6 +110,32 @@ class SimulatedBench:
                          "approach_limit": cfg.contact_position - 0.3e-3},
         }
         return cls(world, [lkg, coarse, fine], config)
+
+    @classmethod
+    def _stream(cls, world):
+        import time as _time
+
+        from .daq_sim import SimulatedVoltageInput, force_sensor_channel, sine_channel
+
+        rng = world.rng
+        holder = {}
+
+        def force_at(t):
+            world.advance()
+            return np.full(len(t), world.bridge_force(world.gap()) if world.bridged else 0.0)
+
+        ai = SimulatedVoltageInput({
+            "ai0": sine_channel(10.0, 1.0, 1e-3, rng),
+            "ai1": force_sensor_channel(force_at, 2.5e3, 2.5, lambda: holder["ai"].rate or 1000.0, rng),
+        }, name="daq")
+        holder["ai"] = ai
+        config = {"bench": {"name": "stream", "simulated": True},
+                  "instruments": {"daq": {"driver": "simulated-ai", "channels": "ai0,ai1"},
+                                  "force": {"driver": "ft-s270", "input": "daq", "channel": 1,
+                                            "sensitivity": 2.5e3, "zero": 2.5,
+                                            "certificate": "simulated, 2.5 mV/uN"}},
+                  "roles": {"daq": "daq", "force": "force"}}
+        return cls(world, [], config, {"daq": ai})
 
     @classmethod
     def _single(cls, world, name, listen, host):

@@ -1,0 +1,127 @@
+"""The acquisition engine: exact high-rate streams, pause/resume, interlock timing, taps."""
+import json
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from capillab.daq.taps import RingBuffer, Taps
+
+
+def cli(*args, timeout=240):
+    p = subprocess.run([sys.executable, "-m", "capillab.daq.cli", *args], capture_output=True, text=True,
+                       timeout=timeout)
+    return p.returncode, p.stdout, p.stderr
+
+
+def test_stream_records_exactly_rate_times_duration(tmp_path):
+    code, out, err = cli("run", "stream", "--sim", "--json", "--out", str(tmp_path), "--set", "rate=20kHz",
+                         "--set", "duration=1.5s")
+    assert code == 0, err
+    r = json.loads(out)
+    for name in ("ai0", "ai1"):
+        c = r["analysis"]["channels"][name]
+        assert c["samples"] == 30000 and c["gaps"] == 0 and c["monotonic"]
+        assert c["rate"] == pytest.approx(20e3, rel=1e-6)
+    with h5py.File(r["run_file"], "r") as f:
+        t0 = f["streams/ai0/time"][...]
+        t1 = f["streams/ai1/time"][...]
+        assert np.array_equal(t0, t1)                  # one time base for both channels
+        assert f["streams/ai0"].attrs["rate"] == pytest.approx(20e3, rel=1e-6)
+        assert f["streams/ai0/value"].attrs["units"] == "V"
+
+
+def test_stream_rejects_unknown_channels(tmp_path):
+    code, out, err = cli("run", "stream", "--sim", "--json", "--out", str(tmp_path), "--set", "channels=ai0,ai7",
+                         "--set", "duration=0.2")
+    assert code == 1 and "no channel 'ai7'" in json.loads(out)["reason"]
+
+
+def _events(path):
+    try:
+        with h5py.File(path, "r", swmr=True) as f:
+            return [(float(e["time"]), e["kind"].decode(), e["detail"].decode()) for e in f["events"][...]]
+    except OSError:
+        return []
+
+
+def test_pause_and_resume_during_a_pull_off(tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "capillab.daq.cli", "run", "pull-off", "--sim", "--json",
+                             "--out", str(tmp_path), "--set", "cycles=1"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 90
+    path = None
+    while True:                                        # follow the live SWMR file
+        assert time.monotonic() < deadline, "no retract event seen"
+        files = list(tmp_path.glob("*.h5"))
+        if files:
+            path = files[0]
+            if any(k == "retract" for _, k, _ in _events(path)):
+                break
+        time.sleep(0.1)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGUSR1)
+    time.sleep(1.5)
+    proc.send_signal(signal.SIGUSR1)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    r = json.loads(out)
+    assert r["status"] == "completed"
+    ev = {k: t for t, k, _ in _events(path) if k in ("pause", "resume")}
+    assert ev["resume"] - ev["pause"] > 1.0
+    with h5py.File(path, "r") as f:
+        tf = f["streams/force/time"][...]
+        tp = f["streams/stage_position/time"][...]
+        pos = f["streams/stage_position/value"][...]
+    held = (tp > ev["pause"] + 0.05) & (tp < ev["resume"] - 0.05)
+    assert held.sum() > 50                              # sensors kept recording while paused
+    assert np.ptp(pos[held]) < 1e-7                     # the stage held where it was
+    assert np.max(np.diff(tf[(tf > ev["pause"]) & (tf < ev["resume"])])) < 0.1
+    a = r["analysis"]
+    assert a["paused_cycles"] == [0]
+    assert a["pull_off_force"][0] == pytest.approx(a["model_pull_off_force"], rel=0.03)
+
+
+def test_force_interlock_stops_within_50_ms(tmp_path):
+    code, out, err = cli("run", "pull-off", "--sim", "--json", "--out", str(tmp_path), "--set", "cycles=1",
+                         "--set", "force_limit=150uN", "--no-analyze")
+    assert code == 1
+    r = json.loads(out)
+    details = [d for _, k, d in _events(r["run_file"]) if k == "interlock"]
+    assert details
+    m = re.search(r"crossing sample t=([\d.]+) s, stop sent t=([\d.]+) s", details[0])
+    t_cross, t_stop = float(m.group(1)), float(m.group(2))
+    assert 0 <= t_stop - t_cross < 0.05
+
+
+def test_ring_buffer_wraps_and_keeps_the_latest():
+    ring = RingBuffer(capacity=10)
+    ring.extend(np.arange(7), np.arange(7) * 10)
+    ring.extend(np.arange(7, 13), np.arange(7, 13) * 10)
+    t, v = ring.snapshot()
+    assert list(t) == list(range(3, 13)) and list(v) == [x * 10 for x in range(3, 13)]
+    assert ring.total == 13
+    ring.extend(np.arange(13, 40), np.arange(13, 40))   # a block larger than the ring
+    t, _ = ring.snapshot(last=4)
+    assert list(t) == [36, 37, 38, 39]
+    assert ring.total == 40
+
+
+def test_taps_feed_subscribers_from_the_recorder(tmp_path):
+    from capillab.daq.recorder import RunRecorder
+
+    rec = RunRecorder(tmp_path / "t.h5", "stream", {}, {"x": "V"})
+    ring = rec.taps.subscribe("x", capacity=100)
+    rec.record_block("x", np.arange(250.0), np.ones(250))
+    rec.event("step", detail="hello")
+    t, v = ring.snapshot()
+    assert len(t) == 100 and t[-1] == 249.0
+    assert rec.taps.events[-1][1] == b"step"
+    rec.close("completed")
+    with h5py.File(tmp_path / "t.h5", "r") as f:
+        assert f["streams/x/value"].shape == (250,)       # the tap never took samples from the file
