@@ -16,10 +16,12 @@ from capillab.drivers.voltage_input import NIDaqVoltageInput, ScpiDmm
 from .errors import ConfigError
 from .units import parse_quantity
 
-DRIVERS = ("keyence-lkg3000", "keyence-lkg5000", "pi-gcs2", "cantilever", "ft-s270", "lc-2440",
-           "nidaq", "scpi-dmm", "simulated-ai")
-#: drivers built on another instrument of the bench (named by ``sensor`` or ``input``)
-_ON_OTHER = {"cantilever": "sensor", "ft-s270": "input", "lc-2440": "input"}
+DRIVERS = ("keyence-lkg3000", "keyence-lkg5000", "pi-gcs2", "pi-gcs1", "cantilever", "ft-s270",
+           "lc-2440", "nidaq", "scpi-dmm", "simulated-ai", "agilent-33220a", "agilent-33500", "piezo")
+#: drivers built on another instrument of the bench (named by ``sensor``, ``input`` or ``generator``)
+_ON_OTHER = {"cantilever": "sensor", "ft-s270": "input", "lc-2440": "input", "piezo": "generator"}
+PIEZO_KEYS = {"gain": "", "v_min": "V", "v_max": "V", "current_limit": "A", "stroke_per_volt": "m/V",
+              "max_stroke": "m", "capacitance": "F"}
 #: drivers with no transport URL
 _NO_URL = {"nidaq", "simulated-ai"}
 
@@ -43,6 +45,10 @@ def validate_bench(config: dict) -> None:
                 if "stiffness" not in spec:
                     raise ConfigError(f"bench config: instruments.{name} needs a stiffness (N/m)")
                 parse_quantity(spec["stiffness"], "N/m", f"instruments.{name}.stiffness")
+            if driver == "piezo":
+                missing = [k for k in PIEZO_KEYS if k not in spec]
+                if missing:
+                    raise ConfigError(f"bench config: instruments.{name} needs {', '.join(missing)}")
             if driver == "ft-s270" and "sensitivity" not in spec:
                 raise ConfigError(f"bench config: instruments.{name} needs the certificate's sensitivity (V/N)")
         elif driver == "nidaq":
@@ -92,6 +98,13 @@ class Instruments:
                 self.by_name[spec["input"]], channel=int(spec.get("channel", 0)),
                 scale=parse_quantity(spec.get("scale", 0.3e-3), "m/V", f"instruments.{name}.scale"),
                 offset=parse_quantity(spec.get("offset", 0.0), "m", f"instruments.{name}.offset"), name=name)
+        if driver == "piezo":
+            from capillab.drivers.piezo import Amplifier, PiezoActuator, Stack
+
+            v = {k: parse_quantity(spec[k], u, f"instruments.{name}.{k}") for k, u in PIEZO_KEYS.items()}
+            return PiezoActuator(self.by_name[spec["generator"]],
+                                 Amplifier(v["gain"], v["v_min"], v["v_max"], v["current_limit"]),
+                                 Stack(v["stroke_per_volt"], v["max_stroke"], v["capacitance"]), name=name)
         if driver == "cantilever":
             return CantileverForceSensor(
                 self.by_name[spec["sensor"]], parse_quantity(spec["stiffness"], "N/m", name),
@@ -106,6 +119,14 @@ class Instruments:
                                   output=int(spec.get("output", 1)))
             if driver == "scpi-dmm":
                 return ScpiDmm(transport, name=name, channel=str(spec.get("channel", name)))
+            if driver.startswith("agilent"):
+                from capillab.drivers.function_generator import FunctionGenerator
+
+                return FunctionGenerator(transport, name=name, model=driver.split("-")[1].upper())
+            if driver == "pi-gcs1":
+                from capillab.drivers.pi_gcs1 import PIGCS1
+
+                return PIGCS1(transport, name=name, axis=str(spec.get("axis", "A")))
             return PIGCS2(transport, name=name, model=str(spec.get("model", "C-863")),
                           axis=spec.get("axis"), address=spec.get("address"),
                           unit_scale=spec.get("unit_scale"))
@@ -131,10 +152,14 @@ class Instruments:
         return out
 
     def stop_all(self) -> list[str]:
-        """Stop every positioner; returns the problems met (never raises)."""
+        """Stop every positioner and every output; returns the problems met (never raises)."""
+        from capillab.drivers.function_generator import FunctionGenerator
+        from capillab.drivers.pi_gcs1 import PIGCS1
+        from capillab.drivers.piezo import PiezoActuator
+
         problems = []
         for name, inst in self.by_name.items():
-            if isinstance(inst, PIGCS2):
+            if isinstance(inst, (PIGCS2, PIGCS1, FunctionGenerator, PiezoActuator)):
                 try:
                     inst.stop()
                 except Exception as exc:   # stopping must try every instrument

@@ -26,6 +26,9 @@ INSTRUMENTS = {
     "keyence-lkg5000": "Keyence LK-G5000 variant (serial: pty, or tcp)",
     "pi-c863": "PI C-863 Mercury with an M-126 stage, GCS 2.0 (tcp)",
     "pi-e709": "PI E-709 with a P-528 stage, GCS 2.0 (tcp)",
+    "pi-e816": "PI E-816 piezo controller, GCS 1 (serial: pty, or tcp)",
+    "agilent-33220a": "Agilent 33220A function generator, SCPI (tcp, VISA TCPIP::...::SOCKET)",
+    "keysight-34461a": "Keysight 34461A digital multimeter, SCPI (tcp, VISA TCPIP::...::SOCKET)",
 }
 
 
@@ -139,28 +142,46 @@ class SimulatedBench:
 
     @classmethod
     def _single(cls, world, name, listen, host):
+        from .pi_gcs1_sim import PIE816Sim
+        from .scpi_sim import Agilent33220ASim, Dmm34461ASim
+
         port = 0
         if listen:
             if not listen.startswith("tcp://") and listen != "pty":
                 raise ValueError(f"--listen takes tcp://HOST:PORT or pty, got {listen!r}")
             if listen.startswith("tcp://"):
-                hostport = listen[len("tcp://"):]
-                host, _, p = hostport.rpartition(":")
-                port = int(p)
-        if name.startswith("keyence"):
-            inst = KeyenceLKGSim(world, variant=name.split("-")[1])
+                host, _, p = listen[len("tcp://"):].rpartition(":")
+                try:
+                    port = int(p)
+                except ValueError:
+                    raise ValueError(f"--listen: bad port in {listen!r}") from None
+        serial_kind = name.startswith("keyence") or name == "pi-e816"
+        if serial_kind:
+            inst = (KeyenceLKGSim(world, variant=name.split("-")[1]) if name.startswith("keyence")
+                    else PIE816Sim(world))
             server = PtyServer(inst) if not listen or listen == "pty" else TcpServer(inst, host, port)
-            driver = {"driver": name, "url": server.url if isinstance(server, PtyServer)
-                      else f"serial+socket://{server.host}:{server.port}"}
+            url = server.url if isinstance(server, PtyServer) else f"serial+socket://{server.host}:{server.port}"
+            driver = {"driver": name if name.startswith("keyence") else "pi-gcs1", "url": url}
         else:
             if listen == "pty":
-                raise ValueError("PI controllers are served over tcp")
+                raise ValueError(f"{name} is served over tcp")
             if name == "pi-c863":
                 inst = PIGCSSim(world, world.stage, "C-863", reference_position=world.cfg.stage_start)
-            else:
+                driver = {"driver": "pi-gcs2", "model": "C-863"}
+            elif name == "pi-e709":
                 inst = PIGCSSim(world, world.fine, "E-709")
+                driver = {"driver": "pi-gcs2", "model": "E-709"}
+            elif name == "agilent-33220a":
+                inst = Agilent33220ASim()
+                driver = {"driver": "agilent-33220a"}
+            else:
+                inst = Dmm34461ASim()
+                driver = {"driver": "scpi-dmm"}
             server = TcpServer(inst, host, port)
-            driver = {"driver": "pi-gcs2", "model": "C-863" if name == "pi-c863" else "E-709",
-                      "url": server.url}
+            driver["url"] = server.url
+            if name in ("agilent-33220a", "keysight-34461a"):
+                driver["visa"] = f"TCPIP0::{server.host}::{server.port}::SOCKET"
         config = {"bench": {"name": name, "simulated": True}, "instruments": {name: driver}}
-        return cls(world, [server], config)
+        bench = cls(world, [server], config)
+        bench.instrument = inst
+        return bench
