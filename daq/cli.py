@@ -92,6 +92,10 @@ def cmd_run(args) -> int:
                                     file_settings, overrides)
         protocol = proto_cls(settings)
         sample = dict(bench_config.get("sample", {}))
+        from .interlocks import Interlocks
+
+        interlocks = Interlocks()
+        interlocks.add_from_config(bench_config.get("interlocks", {}), protocol.streams())
         path = unique_run_path(args.out, proto_cls.NAME)
         metadata = {
             "operator": args.operator, "sample": sample, "settings": settings,
@@ -119,6 +123,7 @@ def cmd_run(args) -> int:
             ids = instruments.identities()
             ctx = RunContext(instruments, recorder, settings, sample, simulated=bool(args.sim),
                              assume_yes=args.yes)
+            ctx.interlocks = interlocks
             status, reason = run_protocol(protocol, ctx)
             end_meta = {"instruments": ids}
             if bench is not None:

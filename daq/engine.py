@@ -13,6 +13,7 @@ import traceback
 from capillab.drivers.errors import InstrumentError
 
 from .errors import ConfigError, RunAborted, RunFailed
+from .interlocks import Interlocks
 from .recorder import RunRecorder
 
 log = logging.getLogger("capillab")
@@ -34,6 +35,7 @@ class RunContext:
         self.protocol = None
         self._progress_t0 = None
         self._in_pause = False
+        self.interlocks = Interlocks()
 
     # --- for protocols --------------------------------------------------------------------
     def role(self, name: str, required: bool = True):
@@ -44,6 +46,22 @@ class RunContext:
 
     def record(self, stream: str, t: float, value: float) -> None:
         self.recorder.record(stream, t, value)
+        self._guard(stream, t, value)
+
+    def _guard(self, stream, times, values) -> None:
+        trip = self.interlocks.check(stream, times, values)
+        if trip is None:
+            return
+        limit, t_cross, value = trip
+        problems = self.instruments.stop_all()
+        t_stop = self.clock()
+        detail = (f"{stream} {value:.4g} outside {limit.describe()}; crossing sample t={t_cross:.6f} s, "
+                  f"stop sent t={t_stop:.6f} s, delay {1e3 * (t_stop - t_cross):.1f} ms")
+        self.event("interlock", detail=detail, t=t_stop)
+        for p in problems:
+            log.warning("while stopping motion: %s", p)
+        raise RunFailed(f"interlock: {stream} {value:.4g} outside {limit.describe()}; motion and output "
+                        f"stopped {1e3 * (t_stop - t_cross):.1f} ms after the crossing sample")
 
     def event(self, kind: str, cycle: int = -1, detail: str = "", t: float | None = None) -> None:
         log.info("%s%s%s", kind, f" (cycle {cycle + 1})" if cycle >= 0 else "", f": {detail}" if detail else "")
@@ -96,6 +114,7 @@ class RunContext:
 
     def record_block(self, stream: str, times, values) -> None:
         self.recorder.record_block(stream, times, values)
+        self._guard(stream, times, values)
 
     def progress(self, done: float, total: float, what: str) -> None:
         """Progress with an ETA: a bar on a terminal, a log line per step otherwise."""
@@ -166,6 +185,9 @@ def run_protocol(protocol, ctx: RunContext) -> tuple[str, str]:
     ctx.protocol = protocol
     ctx.state = "running"
     try:
+        if ctx.interlocks.limits:
+            ctx.event("interlocks", detail="; ".join(f"{s} {', '.join(d)}" for s, d in
+                                                      ctx.interlocks.describe().items())[:230])
         ctx.event("start", detail=protocol.NAME)
         protocol.run(ctx)
         ctx.event("end")

@@ -27,7 +27,7 @@ class PullOff:
                                                   "that marks solid contact"),
         "jump_in_force": Setting(10e-6, "N", help="attraction that marks the bridge forming"),
         "rupture_force": Setting(3e-6, "N", help="attraction below which the bridge has ruptured"),
-        "force_limit": Setting(4e-3, "N", help="interlock: stop and fail beyond this force"),
+        "force_limit": Setting(4e-3, "N", help="interlock: stop and fail beyond this force magnitude"),
         "tare": Setting(True, kind=bool, help="zero the force sensor before the first cycle"),
     }
 
@@ -54,14 +54,6 @@ class PullOff:
         ctx.record("deflection", t, d)
         p = stage.position()
         ctx.record("stage_position", ctx.clock(), p)
-        if abs(f) > self.s["force_limit"]:
-            stage.stop()
-            t_stop = ctx.clock()
-            ctx.event("interlock", detail=f"force {f:.4g} N beyond the {self.s['force_limit']:.4g} N limit; "
-                      f"crossing sample t={t:.6f} s, stop sent t={t_stop:.6f} s, "
-                      f"delay {1e3 * (t_stop - t):.1f} ms", t=t_stop)
-            raise RunFailed(f"force interlock: {f:.4g} N beyond {self.s['force_limit']:.4g} N; motion "
-                            f"stopped {1e3 * (t_stop - t):.1f} ms after the crossing sample")
         if check:
             ctx.checkpoint()
         return f, p
@@ -100,6 +92,11 @@ class PullOff:
         for key in ("approach_start", "approach_limit"):
             if not lo <= s[key] <= hi:
                 raise RunFailed(f"{key} {s[key]:.6g} m lies outside the stage limits [{lo:.6g}, {hi:.6g}] m")
+        ctx.interlocks.add("force", -s["force_limit"], s["force_limit"], "setting force_limit")
+        ctx.interlocks.add("stage_position", lo, hi, "stage soft limits")
+        rating = getattr(force_sensor, "trip_level", None)
+        if rating:
+            ctx.interlocks.add("force", -rating, rating, f"{force_sensor.name} rating")
         if hasattr(stage, "servo"):
             stage.servo(True)
             if not stage.referenced():

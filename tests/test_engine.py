@@ -125,3 +125,47 @@ def test_taps_feed_subscribers_from_the_recorder(tmp_path):
     rec.close("completed")
     with h5py.File(tmp_path / "t.h5", "r") as f:
         assert f["streams/x/value"].shape == (250,)       # the tap never took samples from the file
+
+
+def test_kill_9_during_a_run_leaves_an_unfinished_but_readable_file(tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "capillab.daq.cli", "run", "stream", "--sim", "--out",
+                             str(tmp_path), "--set", "rate=10kHz", "--set", "duration=60"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+
+    def acquiring():
+        files = list(tmp_path.glob("*.h5"))
+        return bool(files) and any(k == "step" for _, k, _ in _events(files[0]))
+
+    while not acquiring():
+        assert time.monotonic() < deadline
+        time.sleep(0.2)
+    started = time.monotonic()
+    time.sleep(3.0)
+    proc.kill()
+    killed_after = time.monotonic() - started
+    proc.wait()
+    path = list(tmp_path.glob("*.h5"))[0]
+    code, out, err = cli("info", str(path), "--json")
+    assert code == 0 and json.loads(out)["status"] == "running" and "unfinished" in json.loads(out)["note"]
+    code, out, err = cli("analyze", str(path), "--json")
+    assert code == 0 and "unfinished" in err
+    samples = json.loads(out)["channels"]["ai0"]["samples"]
+    assert samples >= (killed_after - 1.0) * 10e3 - 2000      # at most about a second lost
+    assert json.loads(out)["channels"]["ai0"]["gaps"] == 0
+
+
+def test_bench_interlock_table_applies_to_any_protocol(tmp_path):
+    bench = tmp_path / "bench.toml"
+    bench.write_text("""
+[instruments.x]
+driver = "simulated-ai"
+[interlocks.ai0]
+max = "0.5 V"
+""")
+    code, out, err = cli("run", "stream", "--bench", str(bench), "--out", str(tmp_path))
+    assert code == 1 and "only inside" in err + out
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[instruments.x]\ndriver = "simulated-ai"\n[interlocks.ai0]\nmax = "fast"\n')
+    code, out, err = cli("run", "stream", "--bench", str(bad), "--out", str(tmp_path))
+    assert code == 2 and "interlocks.ai0.max" in err
