@@ -19,6 +19,8 @@ class Stream:
         "rate": Setting(100e3, "Hz", help="sampling rate per channel"),
         "duration": Setting(5.0, "s", help="acquisition time"),
         "block": Setting(0, kind=int, help="samples per block (0: a twentieth of a second)"),
+        "source": Setting("daq", kind=str, help="daq (buffered analog input) or lkg (the LK-G "
+                                                 "controller's storage mode, 20 us to 1 ms sampling)"),
     }
 
     def __init__(self, settings: dict):
@@ -34,9 +36,15 @@ class Stream:
         self.block = settings["block"] or max(1, int(settings["rate"] / 20))
 
     def streams(self) -> dict:
+        if self.s["source"] == "lkg":
+            return {"displacement": "m"}
         return {name: "V" for name in self.names}
 
     def run(self, ctx) -> None:
+        if self.s["source"] == "lkg":
+            return self._run_lkg(ctx)
+        if self.s["source"] != "daq":
+            raise RunFailed(f"setting source must be daq or lkg, got {self.s['source']!r}")
         ai = ctx.role("daq")
         index = []
         for name in self.names:
@@ -62,6 +70,34 @@ class Stream:
                 ctx.checkpoint()
         finally:
             ai.stop()
+
+    def _run_lkg(self, ctx) -> None:
+        """High rates from the LK-G: the controller stores up to 65536 points at its own
+        sampling period (RS-232 cannot carry them live); they are downloaded in chunks and
+        stamped from the storage start. Longer durations take several storage runs, each
+        an event; the download between runs is a gap in the record."""
+        lkg = ctx.role("displacement")
+        period = lkg.set_sampling_period(1.0 / self.s["rate"])
+        total = int(round(self.s["duration"] / period))
+        done, run_no = 0, 0
+        while done < total:
+            n = min(65536, total - done)
+            lkg.configure_storage(n)
+            lkg.storage_clear()
+            t_start = ctx.clock()
+            lkg.storage_start()
+            ctx.event("step", detail=f"LK-G storage run {run_no + 1}: {n} points at {period * 1e6:g} us")
+            while lkg.storage_status()[1] < n:
+                ctx.sleep(min(0.05, n * period / 10))
+            lkg.storage_stop()
+            got = 0
+            for chunk in lkg.storage_download_chunks(chunk=8192):
+                times = t_start + (got + np.arange(len(chunk))) * period
+                ctx.record_block("displacement", times, chunk)
+                got += len(chunk)
+            done += got
+            run_no += 1
+            ctx.progress(done, total, "points")
 
     @staticmethod
     def analyze(run) -> dict:

@@ -132,13 +132,15 @@ class SimulatedBench:
             "ai1": force_sensor_channel(force_at, 2.5e3, 2.5, lambda: holder["ai"].rate or 1000.0, rng),
         }, name="daq")
         holder["ai"] = ai
+        lkg = PtyServer(KeyenceLKGSim(world))
         config = {"bench": {"name": "stream", "simulated": True},
                   "instruments": {"daq": {"driver": "simulated-ai", "channels": "ai0,ai1"},
+                                  "lkg": {"driver": "keyence-lkg3000", "url": lkg.url},
                                   "force": {"driver": "ft-s270", "input": "daq", "channel": 1,
                                             "sensitivity": 2.5e3, "zero": 2.5,
                                             "certificate": "simulated, 2.5 mV/uN"}},
-                  "roles": {"daq": "daq", "force": "force"}}
-        return cls(world, [], config, {"daq": ai})
+                  "roles": {"daq": "daq", "force": "force", "displacement": "lkg"}}
+        return cls(world, [lkg], config, {"daq": ai})
 
     @classmethod
     def _single(cls, world, name, listen, host):

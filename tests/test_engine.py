@@ -169,3 +169,14 @@ max = "0.5 V"
     bad.write_text('[instruments.x]\ndriver = "simulated-ai"\n[interlocks.ai0]\nmax = "fast"\n')
     code, out, err = cli("run", "stream", "--bench", str(bad), "--out", str(tmp_path))
     assert code == 2 and "interlocks.ai0.max" in err
+
+
+def test_lkg_storage_mode_at_20us(tmp_path):
+    code, out, err = cli("run", "stream", "--sim", "--json", "--out", str(tmp_path), "--set", "source=lkg",
+                         "--set", "rate=50kHz", "--set", "duration=1.5")
+    assert code == 0, err
+    c = json.loads(out)["analysis"]["channels"]["displacement"]
+    assert c["samples"] == 75000 and c["monotonic"]
+    assert c["rate"] == pytest.approx(50e3, rel=1e-6)
+    assert c["gaps"] == 1                      # two storage runs (65536 + 9464 points)
+    assert 5e-9 < c["std"] < 20e-9             # the LK-G10's 10 nm noise on a resting beam
