@@ -17,9 +17,10 @@ from .errors import ConfigError
 from .units import parse_quantity
 
 DRIVERS = ("keyence-lkg3000", "keyence-lkg5000", "pi-gcs2", "pi-gcs1", "cantilever", "ft-s270",
-           "lc-2440", "nidaq", "scpi-dmm", "simulated-ai", "agilent-33220a", "agilent-33500", "piezo")
+           "lc-2440", "nidaq", "scpi-dmm", "simulated-ai", "agilent-33220a", "agilent-33500", "piezo", "analog-displacement")
 #: drivers built on another instrument of the bench (named by ``sensor``, ``input`` or ``generator``)
-_ON_OTHER = {"cantilever": "sensor", "ft-s270": "input", "lc-2440": "input", "piezo": "generator"}
+_ON_OTHER = {"cantilever": "sensor", "ft-s270": "input", "lc-2440": "input", "piezo": "generator",
+             "analog-displacement": "input"}
 PIEZO_KEYS = {"gain": "", "v_min": "V", "v_max": "V", "current_limit": "A", "stroke_per_volt": "m/V",
               "max_stroke": "m", "capacitance": "F"}
 #: drivers with no transport URL
@@ -93,11 +94,12 @@ class Instruments:
                 sensitivity=parse_quantity(spec["sensitivity"], "V/N", f"instruments.{name}.sensitivity"),
                 zero=parse_quantity(spec.get("zero", 2.5), "V", f"instruments.{name}.zero"),
                 sign=float(spec.get("sign", 1.0)), name=name, certificate=str(spec.get("certificate", "")))
-        if driver == "lc-2440":
+        if driver in ("lc-2440", "analog-displacement"):
             return KeyenceLC2440(
                 self.by_name[spec["input"]], channel=int(spec.get("channel", 0)),
                 scale=parse_quantity(spec.get("scale", 0.3e-3), "m/V", f"instruments.{name}.scale"),
-                offset=parse_quantity(spec.get("offset", 0.0), "m", f"instruments.{name}.offset"), name=name)
+                offset=parse_quantity(spec.get("offset", 0.0), "m", f"instruments.{name}.offset"), name=name,
+                model="Keyence LC-2440" if driver == "lc-2440" else str(spec.get("model", "analog displacement")))
         if driver == "piezo":
             from capillab.drivers.piezo import Amplifier, PiezoActuator, Stack
 

@@ -70,14 +70,16 @@ class FemtoToolsFTS270:
 
 class KeyenceLC2440:
     """LC-2400 controller with an LC-2440 head (0.2 um, 6 mm range) on its analog output:
-    displacement = scale * V + offset (m)."""
+    displacement = scale * V + offset (m). Any displacement sensor with an analog output
+    (the LK-G's, for instance) reads the same way (driver ``analog-displacement``)."""
 
     RESOLUTION = 0.2e-6
     RANGE = 6e-3
 
     def __init__(self, ai, channel: int = 0, scale: float = 0.3e-3, offset: float = 0.0,
-                 name: str = "lc-2440"):
+                 name: str = "lc-2440", model: str = "Keyence LC-2440"):
         self.ai, self.channel, self.scale, self.offset, self.name = ai, channel, scale, offset, name
+        self.model = model
 
     def to_displacement(self, volts):
         return self.scale * np.asarray(volts, dtype=float) + self.offset
@@ -86,5 +88,5 @@ class KeyenceLC2440:
         return float(self.to_displacement(self.ai.read()[self.channel]))
 
     def identity(self) -> dict:
-        return {"instrument": self.name, "model": "Keyence LC-2440", "scale": self.scale,
+        return {"instrument": self.name, "model": self.model, "scale": self.scale,
                 "offset": self.offset, "resolution": self.RESOLUTION, "input": self.ai.identity()}

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import importlib
 
-PROTOCOLS = {"pull-off": "pull_off", "stream": "stream"}
+PROTOCOLS = {"pull-off": "pull_off", "stream": "stream", "harmonic": "harmonic"}
 
 
 def load(name: str):

@@ -18,6 +18,8 @@ from .world import PullOffWorld, PullOffWorldConfig
 BENCHES = {
     "pull-off": "sphere gripper on an M-126/C-863 stage (+ P-528/E-709), component on a "
                 "cantilever beam read by an LK-G10/LK-G3000 (pty)",
+    "harmonic": "pinned bridge between 1.5 mm pads; top pad on a piezo (33220A over TCP, amplifier, "
+                "stack); LK-G analog displacement and FT-S270 force on one buffered input",
     "stream": "a buffered analog-input card with two channels: a 10 Hz sine (ai0) and an "
               "FT-S270 on the world's bridge (ai1); in-process only (run --sim)",
 }
@@ -77,6 +79,8 @@ class SimulatedBench:
     @classmethod
     def start(cls, name: str, listen: str | None = None, world_config: dict | None = None,
               host: str = "127.0.0.1") -> "SimulatedBench":
+        if name == "harmonic":
+            return cls._harmonic(host)
         cfg = PullOffWorldConfig(**(world_config or {}))
         world = PullOffWorld(cfg)
         if name == "pull-off":
@@ -113,6 +117,45 @@ class SimulatedBench:
                          "approach_limit": cfg.contact_position - 0.3e-3},
         }
         return cls(world, [lkg, coarse, fine], config)
+
+    @classmethod
+    def _harmonic(cls, host):
+        from .daq_sim import SimulatedVoltageInput, force_sensor_channel
+        from .harmonic_world import HarmonicWorld, HarmonicWorldConfig
+        from .scpi_sim import Agilent33220ASim
+
+        gen = Agilent33220ASim()
+        world = HarmonicWorld(HarmonicWorldConfig(), gen)
+        rng = np.random.default_rng(world.cfg.seed)
+        holder = {}
+        lkg_volts_per_m = 1e4                      # LK-G analog output, 10 V/mm (assumed scaling)
+        ai = SimulatedVoltageInput({
+            "disp": lambda t: (world.stroke(t) - world.cfg.mean_stroke) * lkg_volts_per_m
+            + rng.normal(0.0, 10e-9 * lkg_volts_per_m, len(t)),
+            "force": force_sensor_channel(world.bottom_force, 2.5e3, 2.5, lambda: holder["ai"].rate or 1e3, rng),
+        }, name="daq")
+        holder["ai"] = ai
+        server = TcpServer(gen, host=host)
+        cfg = world.cfg
+        config = {
+            "bench": {"name": "harmonic", "simulated": True},
+            "instruments": {
+                "daq": {"driver": "simulated-ai", "channels": "disp,force"},
+                "fgen": {"driver": "agilent-33220a", "url": server.url},
+                "piezo": {"driver": "piezo", "generator": "fgen", "gain": cfg.amp_gain, "v_min": -20.0,
+                          "v_max": 120.0, "current_limit": 50e-3, "stroke_per_volt": cfg.stroke_per_volt,
+                          "max_stroke": 15e-6, "capacitance": 1.5e-6},
+                "displacement": {"driver": "analog-displacement", "input": "daq", "channel": 0,
+                                 "scale": 1.0 / lkg_volts_per_m, "offset": 0.0},
+                "force": {"driver": "ft-s270", "input": "daq", "channel": 1, "sensitivity": 2.5e3,
+                          "zero": 2.5, "certificate": "simulated, 2.5 mV/uN"},
+            },
+            "roles": {"daq": "daq", "piezo": "piezo", "displacement": "displacement", "force": "force"},
+            "sample": {"pad_radius": cfg.pad_radius, "gap": cfg.gap, "volume": world.volume,
+                       "liquid": cfg.liquid},
+        }
+        bench = cls(world, [server], config, {"daq": ai})
+        return bench
 
     @classmethod
     def _stream(cls, world):
