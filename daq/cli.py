@@ -124,6 +124,7 @@ def cmd_run(args) -> int:
             ctx = RunContext(instruments, recorder, settings, sample, simulated=bool(args.sim),
                              assume_yes=args.yes)
             ctx.interlocks = interlocks
+            ctx.simulator = bench
             status, reason = run_protocol(protocol, ctx)
             end_meta = {"instruments": ids}
             if bench is not None:

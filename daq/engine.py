@@ -36,6 +36,7 @@ class RunContext:
         self._progress_t0 = None
         self._in_pause = False
         self.interlocks = Interlocks()
+        self.simulator = None          # the simulated bench, which performs operator actions
 
     # --- for protocols --------------------------------------------------------------------
     def role(self, name: str, required: bool = True):
@@ -136,9 +137,13 @@ class RunContext:
         else:
             log.info("progress: %g/%g %s, %s", done, total, what, eta_text)
 
-    def prompt(self, message: str) -> None:
-        """An operator step. Simulated benches and --yes answer it at once."""
+    def prompt(self, message: str, action: str | None = None, **params) -> None:
+        """An operator step. On the simulated bench the world performs ``action`` at once;
+        with a person, it waits for Enter (or goes on at once with --yes)."""
         self.event("prompt", detail=message)
+        if self.simulator is not None and action:
+            self.simulator.act(action, **params)
+            return
         if self.simulated or self.assume_yes:
             return
         try:

@@ -108,11 +108,21 @@ class Instruments:
                                  Amplifier(v["gain"], v["v_min"], v["v_max"], v["current_limit"]),
                                  Stack(v["stroke_per_volt"], v["max_stroke"], v["capacitance"]), name=name)
         if driver == "cantilever":
+            stiffness = parse_quantity(spec["stiffness"], "N/m", name)
+            stiffness_std = float(spec.get("stiffness_std", 0.0))
+            calibration = str(spec.get("calibration", ""))
+            if spec.get("calibration_file"):
+                from .settings import load_toml
+
+                beam = load_toml(spec["calibration_file"], "calibration file").get("beam", {})
+                if "stiffness" not in beam:
+                    raise ConfigError(f"calibration file {spec['calibration_file']}: no [beam] stiffness")
+                stiffness = float(beam["stiffness"])
+                stiffness_std = float(beam.get("stiffness_std", 0.0))
+                calibration = f"calibration file {spec['calibration_file']}"
             return CantileverForceSensor(
-                self.by_name[spec["sensor"]], parse_quantity(spec["stiffness"], "N/m", name),
-                sign=float(spec.get("sign", 1.0)), name=name,
-                stiffness_std=float(spec.get("stiffness_std", 0.0)),
-                calibration=str(spec.get("calibration", "")))
+                self.by_name[spec["sensor"]], stiffness, sign=float(spec.get("sign", 1.0)), name=name,
+                stiffness_std=stiffness_std, calibration=calibration)
         timeout = float(spec.get("timeout", 1.0))
         transport = open_transport(spec["url"], name=name, timeout=timeout)
         try:

@@ -8,10 +8,18 @@ from __future__ import annotations
 
 import importlib
 
-PROTOCOLS = {"pull-off": "pull_off", "stream": "stream", "harmonic": "harmonic"}
+PROTOCOLS = {
+    "pull-off": "pull_off:PullOff",
+    "harmonic": "harmonic:Harmonic",
+    "lateral-static": "lateral:LateralStatic",
+    "lateral-dynamic": "lateral:LateralDynamic",
+    "calibrate-beam": "calibrations:CalibrateBeam",
+    "calibrate-shuttle": "calibrations:CalibrateShuttle",
+    "stream": "stream:Stream",
+}
 
 
 def load(name: str):
     """The protocol class called ``name``; KeyError if there is none."""
-    module = PROTOCOLS[name]
-    return importlib.import_module(f"capillab.protocols.{module}").PROTOCOL
+    module, cls = PROTOCOLS[name].split(":")
+    return getattr(importlib.import_module(f"capillab.protocols.{module}"), cls)

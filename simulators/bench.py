@@ -20,6 +20,9 @@ BENCHES = {
                 "cantilever beam read by an LK-G10/LK-G3000 (pty)",
     "harmonic": "pinned bridge between 1.5 mm pads; top pad on a piezo (33220A over TCP, amplifier, "
                 "stack); LK-G analog displacement and FT-S270 force on one buffered input",
+    "lateral": "shuttle (14.8 g on 1 N/m beams) with a 9.4 mm pad over a pad on an M-126/C-863 "
+               "stage, R47V500 meniscus; shuttle and pad positions by LC-2440s on one input",
+    "lateral-dry": "the same shuttle without liquid, for its calibration",
     "stream": "a buffered analog-input card with two channels: a 10 Hz sine (ai0) and an "
               "FT-S270 on the world's bridge (ai1); in-process only (run --sim)",
 }
@@ -76,11 +79,20 @@ class SimulatedBench:
         for s in self.servers:
             s.stop()
 
+    def act(self, action: str, **params) -> None:
+        """An operator action performed by the world (release the shuttle, hang a mass...)."""
+        method = getattr(self.world, action.replace("-", "_"), None)
+        if method is None:
+            raise ValueError(f"the simulated {self.config['bench']['name']} bench cannot {action!r}")
+        method(**params)
+
     @classmethod
     def start(cls, name: str, listen: str | None = None, world_config: dict | None = None,
               host: str = "127.0.0.1") -> "SimulatedBench":
         if name == "harmonic":
             return cls._harmonic(host)
+        if name in ("lateral", "lateral-dry"):
+            return cls._lateral(host, dry=name == "lateral-dry")
         cfg = PullOffWorldConfig(**(world_config or {}))
         world = PullOffWorld(cfg)
         if name == "pull-off":
@@ -117,6 +129,37 @@ class SimulatedBench:
                          "approach_limit": cfg.contact_position - 0.3e-3},
         }
         return cls(world, [lkg, coarse, fine], config)
+
+    @classmethod
+    def _lateral(cls, host, dry: bool):
+        from .daq_sim import SimulatedVoltageInput
+        from .lateral_world import LateralWorld, LateralWorldConfig
+
+        world = LateralWorld(LateralWorldConfig(liquid=None) if dry else LateralWorldConfig())
+        rng = np.random.default_rng(world.cfg.seed)
+        scale = 0.3e-3                        # LC-2440 analog output, 0.3 mm/V (+-3 mm on +-10 V)
+        noise = 0.1e-6 / scale                # 0.2 um resolution
+        ai = SimulatedVoltageInput({
+            "x": lambda t: world.sample(t, "x") / scale + rng.normal(0.0, noise, len(t)),
+            "e": lambda t: world.sample(t, "e") / scale + rng.normal(0.0, noise, len(t)),
+        }, name="daq")
+        stage = TcpServer(PIGCSSim(world, world.stage, "C-863", reference_position=world.cfg.stage_origin),
+                          host=host)
+        cfg = world.cfg
+        config = {
+            "bench": {"name": "lateral-dry" if dry else "lateral", "simulated": True},
+            "instruments": {
+                "daq": {"driver": "simulated-ai", "channels": "x,e"},
+                "shift_stage": {"driver": "pi-gcs2", "model": "C-863", "url": stage.url},
+                "shuttle_sensor": {"driver": "lc-2440", "input": "daq", "channel": 0, "scale": scale},
+                "shift_sensor": {"driver": "lc-2440", "input": "daq", "channel": 1, "scale": scale},
+            },
+            "roles": {"daq": "daq", "stage": "shift_stage", "shuttle": "shuttle_sensor", "shift": "shift_sensor"},
+            "sample": {"pad_radius": cfg.pad_radius, "gap": cfg.gap, "liquid": cfg.liquid or "",
+                       "shuttle_mass": cfg.shuttle_mass, "shuttle_stiffness": cfg.shuttle_stiffness},
+            "protocol": {"origin": cfg.stage_origin},
+        }
+        return cls(world, [stage], config, {"daq": ai})
 
     @classmethod
     def _harmonic(cls, host):

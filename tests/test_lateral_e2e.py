@@ -1,0 +1,79 @@
+"""Lateral-shuttle protocols and the calibrations on the simulated benches, against the
+worlds' truth."""
+import json
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+from capillab.analysis.lateral_fit import fit_ringdown, line_fit
+
+
+def cli(*args, timeout=300):
+    p = subprocess.run([sys.executable, "-m", "capillab.daq.cli", *args], capture_output=True, text=True,
+                       timeout=timeout)
+    return p.returncode, p.stdout, p.stderr
+
+
+def run_and_truth(tmp_path, protocol, *sets):
+    extra = [a for s in sets for a in ("--set", s)]
+    code, out, err = cli("run", protocol, "--sim", "--json", "--out", str(tmp_path), *extra)
+    assert code == 0, err
+    r = json.loads(out)
+    with h5py.File(r["run_file"], "r") as f:
+        truth = json.loads(f.attrs["simulation_truth"])
+    return r["analysis"], truth, r["run_file"]
+
+
+def test_ringdown_fit_on_known_signals():
+    t = np.linspace(0, 3, 3000)
+    x = 2e-4 * np.exp(-t / 0.4) * np.cos(10 * t + 0.3) + 1e-5
+    r = fit_ringdown(t, x)
+    assert r["form"] == "underdamped" and r["tau_c"] == pytest.approx(0.4, rel=1e-6)
+    x = 2e-4 * np.exp(-t / 0.7) + 1e-5
+    r = fit_ringdown(t, x)
+    assert r["form"] == "overdamped" and r["tau_c"] == pytest.approx(0.7, rel=1e-6)
+    assert line_fit([0, 1, 2], [1, 3, 5])["slope"] == pytest.approx(2.0)
+
+
+def test_lateral_static_recovers_the_meniscus_stiffness(tmp_path):
+    a, truth, _ = run_and_truth(tmp_path, "lateral-static")
+    assert a["lateral_stiffness"] == pytest.approx(truth["lateral_stiffness"], rel=0.05)
+    assert a["model_lateral_stiffness"] == pytest.approx(truth["lateral_stiffness"], rel=1e-9)
+    assert a["lateral_stiffness_std"] < 0.02 * a["lateral_stiffness"]
+    assert a["units"]["lateral_stiffness"] == "N/m"
+
+
+def test_lateral_dynamic_recovers_tau_c_and_sits_on_the_map(tmp_path):
+    a, truth, _ = run_and_truth(tmp_path, "lateral-dynamic")
+    assert a["tau_c"] == pytest.approx(truth["tau_c"], rel=0.03)
+    assert a["snr"] > 10
+    assert a["model_tau_d"] == pytest.approx(a["tau_d"], rel=0.05)
+    assert a["regime"] == truth["regime"] == "underdamped"
+    for key in ("tau_c_std", "tau", "alpha", "mass_ratio"):
+        assert key in a
+
+
+def test_calibrate_beam_and_use_its_file(tmp_path):
+    a, truth, run_file = run_and_truth(tmp_path, "calibrate-beam")
+    assert a["stiffness"] == pytest.approx(truth["beam_stiffness"], rel=0.01)
+    assert a["r2"] > 0.999 and a["linearity"] < 0.01
+    text = open(a["calibration_file"]).read()
+    assert "[beam]" in text and "stiffness" in text
+    from capillab.daq.instruments import Instruments
+
+    inst = Instruments({"instruments": {
+        "s": {"driver": "keyence-lkg3000", "url": "tcp://127.0.0.1:9"},
+        "f": {"driver": "cantilever", "sensor": "s", "stiffness": 1.0, "calibration_file": a["calibration_file"]}}})
+    inst.by_name["s"] = object()                        # the sensor itself is not needed here
+    beam = inst._open("f", inst.config["instruments"]["f"])
+    assert beam.stiffness == pytest.approx(a["stiffness"]) and "calibration file" in beam.calibration
+
+
+def test_calibrate_shuttle_two_ways_agree(tmp_path):
+    a, truth, _ = run_and_truth(tmp_path, "calibrate-shuttle")
+    assert a["agreement"] < 0.05
+    assert a["stiffness_resonance"] == pytest.approx(truth["shuttle_stiffness"], rel=0.05)
+    assert a["stiffness_force"] == pytest.approx(truth["shuttle_stiffness"], rel=0.05)
