@@ -263,6 +263,27 @@ def cmd_runs(args) -> int:
     return 0
 
 
+def cmd_protocols(args) -> int:
+    from capillab import protocols
+
+    names = [args.name] if args.name else list(protocols.PROTOCOLS)
+    for name in names:
+        try:
+            cls = protocols.load(name)
+        except KeyError:
+            raise ConfigError(f"unknown protocol {name!r} (known: {', '.join(protocols.PROTOCOLS)})") from None
+        doc = (cls.__doc__ or sys.modules[cls.__module__].__doc__ or "").strip().splitlines()
+        print(f"{name}  (simulated bench: {cls.BENCH})")
+        if doc:
+            print(f"    {doc[0]}")
+        for key, spec in cls.SETTINGS.items():
+            default = "(from the bench)" if spec.default is None else spec.default
+            unit = f" {spec.unit}" if spec.unit and spec.default is not None else ""
+            print(f"    {key:<20} {str(default) + unit:<22} {spec.help}")
+        print()
+    return 0
+
+
 def cmd_recover(args) -> int:
     from .recorder import recover
 
@@ -351,6 +372,10 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("dir", nargs="?", default="runs")
     rl.add_argument("--json", action="store_true")
     rl.set_defaults(func=cmd_runs)
+
+    pr = sub.add_parser("protocols", help="the protocols and their settings")
+    pr.add_argument("name", nargs="?")
+    pr.set_defaults(func=cmd_protocols)
 
     rc = sub.add_parser("recover", help="write a clean copy of a run file whose process died")
     rc.add_argument("file")
