@@ -1,0 +1,170 @@
+"""Synthetic back-lit side views with exact Young-Laplace profiles and known truth.
+
+Scene units are pixels. The liquid bridge between two flat solids (faces horizontal before
+the tilt) comes from the non-pinned meniscus solver between a flat punch and a plane
+(analysis.nonpinned) with the requested contact angles, gap and volume; gravity is
+neglected (small Bond number, as for the seed's sub-millimetre menisci). Rendering uses
+the signed distance to each boundary for exact anti-aliasing, then Gaussian blur, uneven
+lighting and noise. The bright lens core a back-lit liquid shows is drawn in the middle of
+the liquid.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+
+@dataclass
+class Scene:
+    width: int = 1024
+    height: int = 768
+    gap: float = 300.0              # px between the faces
+    radius: float = 180.0           # px, contact radius on the bottom face
+    theta_top: float = 60.0         # deg, through the liquid from the solid face
+    theta_bottom: float = 60.0
+    tilt: float = 0.0               # deg, whole scene
+    blur: float = 1.5               # px
+    noise: float = 0.01             # fraction of the contrast
+    background: float = 200.0
+    dark: float = 20.0
+    lighting: float = 0.15          # peak-to-peak uneven lighting, fraction
+    center: tuple[float, float] | None = None   # (u, v) of the gap centre
+    seed: int = 0
+
+
+def _climb(r_b: float, theta_b: float, P: float, h: float, t_eval=None):
+    """Integrate the meridian upwards from the bottom contact (r_b, 0), leaving the face at
+    theta_b through the liquid, with d psi/ds = P - sin(psi)/r (P = dp/gamma), until z = h.
+    Returns the solve_ivp result, or None if the curve pinches, loops or turns back."""
+    from scipy.integrate import solve_ivp
+
+    psi0 = math.pi - theta_b
+
+    def rhs(s, y):
+        r, z, psi, v = y
+        return (math.cos(psi), math.sin(psi), P - math.sin(psi) / r, math.pi * r * r * math.sin(psi))
+
+    def top(s, y):
+        return y[1] - h
+    top.terminal, top.direction = True, 1
+
+    def pinch(s, y):
+        return y[0] - 1e-3 * r_b
+    pinch.terminal = True
+
+    def back(s, y):
+        return y[1] + 1e-6 * h
+    back.terminal = True
+
+    def loop(s, y):
+        return math.pi - abs(y[2] - psi0)
+    loop.terminal = True
+
+    sol = solve_ivp(rhs, (0.0, 50 * (h + r_b)), (r_b, 0.0, psi0, 0.0), events=(top, pinch, back, loop),
+                    rtol=1e-11, atol=1e-12, method="RK45", t_eval=t_eval)
+    if sol.status != 1 or len(sol.t_events[0]) == 0:
+        return None
+    return sol
+
+
+def bridge_profile(scene: Scene):
+    """Exact zero-gravity Young-Laplace bridge between two parallel faces: bottom contact
+    radius ``scene.radius``, angles ``theta_bottom`` and ``theta_top`` (the pressure found by
+    bisection). Returns (z, r) from the bottom face to the top face and the truth."""
+    from scipy.optimize import brentq
+
+    r_b, h = scene.radius, scene.gap
+    tb, tt = math.radians(scene.theta_bottom), math.radians(scene.theta_top)
+
+    def top_angle(P):
+        sol = _climb(r_b, tb, P, h)
+        return math.nan if sol is None else sol.y_events[0][0][2] - tt
+
+    grid = np.linspace(-6.0, 6.0, 241) / min(r_b, h)
+    vals = np.array([top_angle(P) for P in grid])
+    ok = np.nonzero(np.isfinite(vals[:-1]) & np.isfinite(vals[1:]) & (np.sign(vals[:-1]) != np.sign(vals[1:])))[0]
+    roots = []
+    for i in ok:
+        P = brentq(top_angle, grid[i], grid[i + 1], xtol=1e-14)
+        sol = _climb(r_b, tb, P, h)
+        if sol is not None:
+            r_all = sol.y[0]
+            roots.append((max(r_all.max(), sol.y_events[0][0][0]) / r_all.min(), P))
+    if not roots:
+        raise ValueError(f"no bridge with angles {scene.theta_bottom}/{scene.theta_top} deg, bottom radius "
+                         f"{r_b} px and gap {h} px")
+    P = min(roots)[1]           # the least extreme of the shapes that meet both angles
+    end = _climb(r_b, tb, P, h)
+    s_end = end.t_events[0][0]
+    ye = end.y_events[0][0]
+    dense = _climb(r_b, tb, P, h, t_eval=np.linspace(0.0, s_end, 4000))
+    z, r = dense.y[1], dense.y[0]
+    truth = {"gap": h, "volume": float(ye[3]), "theta_top": math.degrees(ye[2]),
+             "theta_bottom": scene.theta_bottom, "r_top": float(ye[0]), "r_bottom": r_b, "pressure": P}
+    order = np.argsort(z)
+    return z[order], r[order], truth
+
+
+def _lighting(scene: Scene, u, v):
+    a = scene.lighting
+    return 1.0 + a * (0.5 * (u / scene.width - 0.5) + 0.5 * (v / scene.height - 0.5)) \
+        - a * 0.3 * ((u / scene.width - 0.5) ** 2 + (v / scene.height - 0.5) ** 2)
+
+
+def render(scene: Scene, wet: bool = True, rng=None):
+    """The image (float32) and the truth; ``wet=False`` gives the dry reference."""
+    import cv2
+
+    rng = rng if rng is not None else np.random.default_rng(scene.seed)
+    W, H = scene.width, scene.height
+    uc, vc = scene.center or (W / 2, H / 2)
+    u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    phi = math.radians(scene.tilt)
+    du, dv = u - uc, v - vc
+    # scene coordinates: X along the faces, Z up from the bottom face
+    X = du * math.cos(phi) + dv * math.sin(phi)
+    Zc = -(-du * math.sin(phi) + dv * math.cos(phi))
+    h = scene.gap
+    Z = Zc + h / 2
+    c_solid = np.clip(0.5 + np.maximum(Z - h, -Z), 0.0, 1.0)
+    transmission = 1.0 - c_solid * (1.0 - 0.04)
+    truth = {"gap": h, "tilt": scene.tilt}
+    if wet:
+        z, r, truth = bridge_profile(scene)
+        truth["tilt"] = scene.tilt
+        dr = np.gradient(r, z)
+        Zq = np.clip(Z, z[0], z[-1])
+        rz = np.interp(Zq, z, r)
+        cosn = 1.0 / np.sqrt(1.0 + np.interp(Zq, z, dr) ** 2)
+        d = (np.abs(X) - rz) * cosn
+        c_liq = np.clip(0.5 - d, 0.0, 1.0) * ((Z > -0.5) & (Z < h + 0.5))
+        core = np.exp(-(X / (0.25 * np.maximum(rz, 1.0))) ** 2) * 0.55
+        t_liq = 0.1 + core
+        transmission = transmission * (1.0 - c_liq * (1.0 - t_liq))
+        truth["axis"] = (uc, vc)
+    img = scene.background * _lighting(scene, u, v) * (scene.dark / scene.background
+                                                       + (1 - scene.dark / scene.background) * transmission)
+    img = img.astype(np.float32)
+    if scene.blur > 0:
+        img = cv2.GaussianBlur(img, (0, 0), scene.blur)
+    if scene.noise > 0:
+        img = img + rng.normal(0.0, scene.noise * (scene.background - scene.dark), img.shape).astype(np.float32)
+    return img, truth
+
+
+def render_gauge(width=1024, height=768, thickness=500.0, tilt=0.5, blur=1.5, noise=0.01, seed=1):
+    """A slip gauge (an opaque block of ``thickness`` px) across a back-lit field."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
+    phi = math.radians(tilt)
+    n = -(u - width / 2) * math.sin(phi) + (v - height / 2) * math.cos(phi)
+    c = np.clip(0.5 + (thickness / 2 - np.abs(n)), 0.0, 1.0)
+    img = (200.0 * (1.0 - 0.9 * c)).astype(np.float32)
+    img = cv2.GaussianBlur(img, (0, 0), blur)
+    img += rng.normal(0.0, noise * 180.0, img.shape).astype(np.float32)
+    return img, {"thickness": thickness, "tilt": tilt}
