@@ -1,0 +1,493 @@
+"""Measurements on back-lit side views (DESIGN section 6).
+
+Bridge mode: a top solid and a bottom solid (dark bands reaching the image's top and
+bottom edges, each possibly tilted), a dark liquid bridge between them. Sessile mode: one
+baseline (the bottom solid) with a drop on it.
+
+1. The solid faces come from a dry reference image of the same view when given (the
+   faces' edges along columns, subpixel, robust line fits), else from the image's columns
+   away from the liquid.
+2. The image is normalised by the reference (or by a per-row background fit), so uneven
+   lighting cancels, and each row between the faces is searched from the outside in for the
+   liquid's edges, at the midpoint between the local background and liquid levels.
+3. In the faces' frame (tilt removed) the left and right profiles r(n) about the axis give
+   the contact angles (a quadratic fitted next to each face, outside the blur of the face,
+   extrapolated to it; theta = 90 deg + atan(dr/dn) through the liquid), the gap (between
+   the face lines at the axis) and the volume by revolution of each side.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .edges import column_crossings, crossing, edge_width, robust_line
+
+
+_WFRAC = 0.1
+_WFRAC_YL = 0.45
+
+
+@dataclass
+class Faces:
+    top: tuple[float, float, float] | None      # (a, b, std) of v = a + b u
+    bottom: tuple[float, float, float]
+    blur: float
+
+
+def _levels(col_img: np.ndarray, cols):
+    sub = col_img[:, cols].astype(np.float64)
+    top_dark = np.median(sub[:12], axis=0)
+    bottom_dark = np.median(sub[-12:], axis=0)
+    bright = np.percentile(sub, 95, axis=0)
+    return top_dark, bottom_dark, bright
+
+
+def find_faces(img: np.ndarray, mode: str = "bridge", avoid: tuple[float, float] | None = None) -> Faces:
+    """Solid faces along columns. ``avoid``: a column range holding liquid, left out."""
+    H, W = img.shape
+    cols = np.arange(6, W - 6, 3)
+    if avoid is not None:
+        cols = cols[(cols < avoid[0]) | (cols > avoid[1])]
+    td, bd, br = _levels(img, cols)
+    good = (br - np.maximum(td, bd)) > 0.2 * np.max(br)
+    cols, td, bd, br = cols[good], td[good], bd[good], br[good]
+    if len(cols) < 10:
+        raise ValueError("no solid face found: the image has no dark band at its bottom edge")
+    bottom = column_crossings(img, cols, 0.5 * (bd + br), from_top=False)
+    fb = robust_line(cols.astype(float), bottom)
+    top = None
+    if mode == "bridge":
+        trow = column_crossings(img, cols, 0.5 * (td + br), from_top=True)
+        ft = robust_line(cols.astype(float), trow)
+        if not np.isfinite(ft[0]) or ft[3] < 10:
+            raise ValueError("no top solid face found")
+        top = ft[:3]
+    # the blur, from the bottom face's edge width in a few columns
+    widths = []
+    for c, lo, hi in list(zip(cols, bd, br))[:: max(1, len(cols) // 20)]:
+        w = edge_width(img[:, c].astype(np.float64), lo, hi, H - 1, -1)
+        if w is not None:
+            widths.append(w)
+    blur = float(np.median(widths)) / 1.349 if widths else 1.0
+    return Faces(top, fb[:3], blur)
+
+
+def _normalise(img, ref, faces: Faces, liquid_cols=None):
+    if ref is not None:
+        return img.astype(np.float64) / np.maximum(ref.astype(np.float64), 1e-6)
+    H, W = img.shape
+    margin = max(8, W // 10)
+    u = np.arange(W, dtype=np.float64)
+    if liquid_cols is not None:
+        mask = (u < liquid_cols[0] - 20) | (u > liquid_cols[1] + 20)
+    else:
+        mask = (u < margin) | (u > W - margin)
+    out = np.empty((H, W))
+    for v in range(H):
+        row = img[v].astype(np.float64)
+        coef = np.polyfit(u[mask], row[mask], 1)
+        out[v] = row / np.maximum(np.polyval(coef, u), 1e-6)
+    return out
+
+
+def _first_crossing(block: np.ndarray, thr: np.ndarray, from_left: bool):
+    """Per row of ``block``, the subpixel column where it first drops below ``thr`` walking
+    from the left (or the right) edge; NaN where it never does."""
+    b = block if from_left else block[:, ::-1]
+    below = b < thr[:, None]
+    idx = np.argmax(below, axis=1)
+    has = below[np.arange(len(b)), idx] & (idx > 0)
+    i1 = np.clip(idx, 1, b.shape[1] - 1)
+    a = b[np.arange(len(b)), i1 - 1]
+    c = b[np.arange(len(b)), i1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(c != a, (thr - a) / (c - a), 0.5)
+    pos = i1 - 1 + frac
+    if not from_left:
+        pos = b.shape[1] - 1 - pos
+    return np.where(has, pos, np.nan)
+
+
+def _rows_edges(ratio: np.ndarray, rows: np.ndarray, blur: float) -> list:
+    """Left and right liquid edges of many normalised rows at once: a first pass at 0.5,
+    then each edge again at the midpoint of the levels just outside and just inside it."""
+    if len(rows) == 0:
+        return []
+    block = ratio[rows]
+    W = block.shape[1]
+    has_liquid = np.min(block[:, 2:-2], axis=1) < 0.6
+    half = np.full(len(rows), 0.5)
+    left0 = _first_crossing(block, half, True)
+    right0 = _first_crossing(block, half, False)
+    d_out, d_in = int(3 * blur + 3), int(3 * blur + 2)
+    idx = np.arange(len(rows))
+
+    def level(edge, offsets):
+        cols = np.clip(np.round(edge)[:, None].astype(int) + offsets[None, :], 0, W - 1)
+        return np.median(block[idx[:, None], cols], axis=1)
+
+    ok0 = np.isfinite(left0) & np.isfinite(right0)
+    l0 = np.where(ok0, left0, 0.0)
+    r0 = np.where(ok0, right0, W - 1.0)
+    thr_l = 0.5 * (level(l0, -np.arange(d_out, d_out + 6)) + level(l0, np.arange(d_in, d_in + 4)))
+    thr_r = 0.5 * (level(r0, np.arange(d_out, d_out + 6)) + level(r0, -np.arange(d_in, d_in + 4)))
+    left = _first_crossing(block, thr_l, True)
+    right = _first_crossing(block, thr_r, False)
+    left = np.where(np.isfinite(left), left, left0)
+    right = np.where(np.isfinite(right), right, right0)
+    good = has_liquid & ok0 & np.isfinite(left) & np.isfinite(right) & (right - left > 4)
+    return [(left[i], right[i], float(rows[i])) for i in np.nonzero(good)[0]]
+
+
+def fit_circle(x: np.ndarray, y: np.ndarray):
+    """Least-squares circle (algebraic fit refined by Gauss-Newton on the geometric distance):
+    (xc, yc, rho, residual std)."""
+    A = np.column_stack([x, y, np.ones_like(x)])
+    D, E, F = np.linalg.lstsq(A, -(x * x + y * y), rcond=None)[0]
+    xc, yc = -D / 2, -E / 2
+    rho = math.sqrt(max(xc * xc + yc * yc - F, 1e-12))
+    for _ in range(10):
+        dx, dy = x - xc, y - yc
+        d = np.hypot(dx, dy)
+        res = d - rho
+        J = np.column_stack([-dx / d, -dy / d, -np.ones_like(d)])
+        step = np.linalg.lstsq(J, -res, rcond=None)[0]
+        xc, yc, rho = xc + step[0], yc + step[1], rho + step[2]
+        if np.max(np.abs(step)) < 1e-9:
+            break
+    res = np.hypot(x - xc, y - yc) - rho
+    return float(xc), float(yc), abs(float(rho)), float(np.std(res))
+
+
+def _contact(r: np.ndarray, m: np.ndarray, m0: float, m1: float):
+    """Contact angle (deg, through the liquid) where the profile meets the face m = 0,
+    from a circle fitted to the points (r, m) with m0 <= m <= m1; m is the distance from the
+    face into the liquid, r the distance from the axis. Returns (theta, std, circle)."""
+    sel = (m >= m0) & (m <= m1)
+    if sel.sum() < 8:
+        return None
+    rr, mm = r[sel], m[sel]
+    xc, yc, rho, sd = fit_circle(rr, mm)
+    near = rr[np.argmin(mm)]
+    disc = rho * rho - yc * yc
+    if disc > 0:
+        cands = [xc - math.sqrt(disc), xc + math.sqrt(disc)]
+        r0 = min(cands, key=lambda c: abs(c - near))
+        m_at = 0.0
+    else:                                     # the circle misses the face: closest point
+        r0, m_at = xc, yc - math.copysign(rho, yc)
+    # tangent at (r0, m_at), oriented into the liquid (m increasing)
+    tr, tm = -(m_at - yc), (r0 - xc)
+    if tm < 0 or (tm == 0 and tr > 0):
+        tr, tm = -tr, -tm
+    theta = math.degrees(math.pi - math.atan2(tm, tr))
+    # uncertainty: spread of the angle over the two halves of the window, and the fit noise
+    halves = []
+    mid = 0.5 * (m0 + m1)
+    for lo, hi in ((m0, mid + 0.25 * (m1 - m0)), (mid - 0.25 * (m1 - m0), m1)):
+        sub = (mm >= lo) & (mm <= hi)
+        if sub.sum() >= 6:
+            try:
+                c = fit_circle(rr[sub], mm[sub])
+                halves.append(_tangent_angle(c, near))
+            except (np.linalg.LinAlgError, ValueError):
+                pass
+    spread = float(np.std(halves + [theta])) if halves else 0.0
+    noise = math.degrees(sd / max(m1 - m0, 1.0) * math.sqrt(12.0 / sel.sum()))
+    return theta, math.hypot(spread, noise), (xc, yc, rho, r0)
+
+
+def _yl_curve(m: np.ndarray, r0: float, theta: float, P: float, steps: int = 80) -> np.ndarray:
+    """r(m) of the axisymmetric Laplace equation (4.25) leaving the face (m = 0) at r0 with
+    contact angle theta (rad, dr/dm = tan(theta - 90 deg)) and dp/gamma = P (1/px); fixed-step
+    RK4 on a uniform grid, then interpolated at m."""
+    top = float(np.max(m))
+    h = top / steps
+    r, u = r0, math.tan(theta - math.pi / 2)
+    rs = np.empty(steps + 1)
+    rs[0] = r
+
+    def f(r, u):
+        q = 1.0 + u * u
+        return u, q / r - P * q ** 1.5
+
+    for i in range(steps):
+        k1 = f(r, u)
+        k2 = f(r + 0.5 * h * k1[0], u + 0.5 * h * k1[1])
+        k3 = f(r + 0.5 * h * k2[0], u + 0.5 * h * k2[1])
+        k4 = f(r + h * k3[0], u + h * k3[1])
+        r += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        u += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        if not (r > 0 and abs(u) < 1e6):
+            rs[i + 1:] = np.nan
+            break
+        rs[i + 1] = r
+    return np.interp(m, np.linspace(0.0, top, steps + 1), rs)
+
+
+def _contact_yl(r: np.ndarray, m: np.ndarray, m0: float, m1: float, start):
+    """Refine a contact angle by fitting the Laplace equation to the points next to the face
+    (the circle ignores the azimuthal curvature, which biases oblique contacts)."""
+    from scipy.optimize import least_squares
+
+    sel = (m >= m0) & (m <= m1)
+    rr, mm = r[sel], m[sel]
+    theta0, r00 = math.radians(start[0]), start[1]
+
+    def resid(p):
+        model = _yl_curve(mm, p[0], p[1], p[2])
+        out = model - rr
+        return np.where(np.isfinite(out), out, 1e3)
+
+    fit = least_squares(resid, [r00, theta0, 0.0], x_scale=[10.0, 0.05, 1e-3], method="lm", max_nfev=200)
+    J = fit.jac
+    dof = max(len(rr) - 3, 1)
+    s2 = float(fit.fun @ fit.fun) / dof
+    try:
+        cov = np.linalg.inv(J.T @ J) * s2
+        std = math.degrees(math.sqrt(max(cov[1, 1], 0.0)))
+    except np.linalg.LinAlgError:
+        std = math.nan
+    return math.degrees(fit.x[1]), std, fit.x[0]
+
+
+def _tangent_angle(circle, near):
+    xc, yc, rho, _ = circle
+    disc = rho * rho - yc * yc
+    if disc > 0:
+        r0 = min((xc - math.sqrt(disc), xc + math.sqrt(disc)), key=lambda c: abs(c - near))
+        m_at = 0.0
+    else:
+        r0, m_at = xc, yc - math.copysign(rho, yc)
+    tr, tm = -(m_at - yc), (r0 - xc)
+    if tm < 0 or (tm == 0 and tr > 0):
+        tr, tm = -tr, -tm
+    return math.degrees(math.pi - math.atan2(tm, tr))
+
+
+def _arc_r(circle, m: np.ndarray, near: float) -> np.ndarray:
+    """r on the fitted arc at distances m from the face (the branch through ``near``)."""
+    xc, yc, rho, r0 = circle
+    d = np.sqrt(np.maximum(rho * rho - (m - yc) ** 2, 0.0))
+    a, b = xc - d, xc + d
+    return np.where(np.abs(a - near) < np.abs(b - near), a, b)
+
+
+def measure(img: np.ndarray, reference: np.ndarray | None = None, mode: str = "bridge",
+            pixel_size: float | None = None) -> dict:
+    """Measure one image. Lengths in m when ``pixel_size`` (m/px) is given, else in px."""
+    flags: list[str] = []
+    img = np.asarray(img, dtype=np.float64)
+    if img.ndim == 3:
+        img = img.mean(axis=2)
+    if reference is not None:
+        reference = np.asarray(reference, dtype=np.float64)
+        if reference.ndim == 3:
+            reference = reference.mean(axis=2)
+        if reference.shape != img.shape:
+            raise ValueError(f"the reference is {reference.shape[1]}x{reference.shape[0]}, the image "
+                             f"{img.shape[1]}x{img.shape[0]}")
+    H, W = img.shape
+    try:
+        if reference is not None:
+            faces = find_faces(reference, mode)
+        else:
+            first = find_faces(img, mode)
+            faces = find_faces(img, mode, avoid=_liquid_cols(img, first, mode))
+    except ValueError as exc:
+        return _invalid(str(exc), mode)
+    tilt = math.atan(faces.bottom[1] if faces.top is None else 0.5 * (faces.bottom[1] + faces.top[1]))
+    if abs(tilt) > 1e-4:
+        # rotate so the faces run along the rows: no scanline then cuts a face
+        img = _rotate(img, tilt)
+        if reference is not None:
+            reference = _rotate(reference, tilt)
+        try:
+            faces = find_faces(reference if reference is not None else img, mode,
+                               avoid=None if reference is not None else _liquid_cols(img, faces, mode))
+        except ValueError as exc:
+            return _invalid(str(exc), mode)
+    ratio = _normalise(img, reference, faces)
+    blur = max(faces.blur, 0.5)
+    ab, bb, sb = faces.bottom
+    margin = 2.5 * blur + 1.0
+    u_mid = W / 2
+    v_bottom = ab + bb * u_mid
+    v_top = faces.top[0] + faces.top[1] * u_mid if faces.top is not None else 0.0
+    rows = np.arange(int(math.ceil(v_top + margin)), int(math.floor(v_bottom - margin)) + 1)
+    rows = rows[(rows > 0) & (rows < H - 1)]
+    pts = _rows_edges(ratio, rows, blur)
+    if len(pts) < 10:
+        return _invalid("no meniscus found between the solids", mode)
+    P = np.array(pts)
+    uL, uR, vv = P[:, 0], P[:, 1], P[:, 2]
+    if np.any(uL < 3) or np.any(uR > W - 4):
+        flags.append("profile touches the frame")
+    c, s = 1.0, 0.0
+    norm = math.sqrt(1 + bb * bb)
+
+    def n_of(u, v):                      # height above the bottom face (perpendicular)
+        return (ab + bb * u - v) / norm
+
+    def s_of(u, v):                      # position along the faces
+        return u
+
+    nL, nR = n_of(uL, vv), n_of(uR, vv)
+    sL, sR = s_of(uL, vv), s_of(uR, vv)
+    s_axis = float(np.median(0.5 * (sL + sR)))
+    rL, rR = s_axis - sL, sR - s_axis
+    u_axis = s_axis * c
+    if faces.top is not None:
+        at, bt, st = faces.top
+        # the top face's height above the bottom face at the axis
+        v_top_axis = at + bt * u_axis
+        v_bot_axis = ab + bb * u_axis
+        gap = (v_bot_axis - v_top_axis) * math.cos(math.atan(bb))
+        gap_std = math.hypot(sb, st) / math.sqrt(max(len(P), 1)) + 0.0
+    else:
+        gap = float(max(nL.max(), nR.max()))
+        gap_std = 0.5
+    excl = 3.0 * blur + 1.5
+    window = max(_WFRAC * gap, 20.0)
+    window_yl = max(_WFRAC_YL * gap, 30.0)
+    res = {"mode": mode}
+    angles, arcs = {}, {}
+    for side, n_arr, r_arr in (("left", nL, rL), ("right", nR, rR)):
+        faces_here = [("bottom", n_arr)] + ([("top", gap - n_arr)] if mode == "bridge" else [])
+        for face, m_arr in faces_here:
+            c = _contact(r_arr, m_arr, excl, excl + window)
+            if c is None:
+                flags.append(f"too few points next to the {face} face on the {side}")
+                continue
+            theta, std, r0 = _contact_yl(r_arr, m_arr, excl, excl + window_yl, (c[0], c[2][3]))
+            angles[(face, side)] = (theta, math.hypot(std, 0.0) if math.isfinite(std) else c[1])
+            arcs[(face, side)] = c[2]
+    vols = {}
+    for side, n_arr, r_arr in (("left", nL, rL), ("right", nR, rR)):
+        order = np.argsort(n_arr)
+        n_s, r_s = n_arr[order], r_arr[order]
+        hi = gap - excl if mode == "bridge" else n_s.max() + 1
+        inner = (n_s >= excl) & (n_s <= hi)
+        if inner.sum() < 3 or ("bottom", side) not in arcs:
+            continue
+        vol = np.trapezoid(math.pi * r_s[inner] ** 2, n_s[inner])
+        x = np.linspace(0.0, n_s[inner][0], 50)
+        vol += np.trapezoid(math.pi * _arc_r(arcs[("bottom", side)], x, r_s[inner][0]) ** 2, x)
+        if mode == "bridge" and ("top", side) in arcs:
+            x = np.linspace(n_s[inner][-1], gap, 50)
+            vol += np.trapezoid(math.pi * _arc_r(arcs[("top", side)], gap - x, r_s[inner][-1]) ** 2, x)
+        vols[side] = float(vol)
+    if len(vols) < 2:
+        return _invalid("the meniscus profile is incomplete (truncated?)", mode, flags)
+    k = pixel_size or 1.0
+    volume = 0.5 * (vols["left"] + vols["right"])
+    noise_v = 2 * math.pi * np.mean(np.abs(np.concatenate([rL, rR]))) * gap * 0.05 / math.sqrt(len(P))
+    volume_std = math.hypot(0.5 * abs(vols["left"] - vols["right"]), noise_v)
+    res.update({"gap": gap * k, "gap_std": max(gap_std, 0.05) * k,
+                "volume": volume * k ** 3, "volume_left": vols["left"] * k ** 3,
+                "volume_right": vols["right"] * k ** 3, "volume_std": volume_std * k ** 3,
+                "tilt": math.degrees(tilt)})
+    if mode == "bridge":
+        for (face, side), (theta, std) in angles.items():
+            res[f"contact_angle_{face}_{side}"] = theta
+            res[f"contact_angle_{face}_{side}_std"] = std
+    else:
+        for (face, side), (theta, std) in angles.items():
+            res[f"contact_angle_{side}"] = theta
+            res[f"contact_angle_{side}_std"] = std
+        al, ar = arcs.get(("bottom", "left")), arcs.get(("bottom", "right"))
+        if al and ar:
+            res["base_width"] = (al[3] + ar[3]) * k
+            res["base_width_std"] = 0.5 * k
+        res["height"] = gap * k
+    if abs(vols["left"] - vols["right"]) > 0.05 * volume:
+        flags.append("left/right volume mismatch above 5 %")
+    for face in ("top", "bottom"):
+        a_l, a_r = angles.get((face, "left")), angles.get((face, "right"))
+        if a_l and a_r and abs(a_l[0] - a_r[0]) > 5.0:
+            flags.append(f"left/right {face} angle mismatch above 5 deg")
+    if volume_std > 0 and volume / volume_std < 10:
+        flags.append("volume mean/std below 10")
+    severe = [f for f in flags if f.startswith(("profile touches", "too few", "volume mean"))]
+    res["valid"] = not severe
+    res["flags"] = flags
+    res["units"] = _units(mode, pixel_size is not None)
+    return res
+
+
+def _rotate(img: np.ndarray, angle: float) -> np.ndarray:
+    """Rotate by ``angle`` (rad, the faces' slope) about the centre, cubic interpolation."""
+    import cv2
+
+    H, W = img.shape
+    M = cv2.getRotationMatrix2D((W / 2, H / 2), math.degrees(angle), 1.0)
+    return cv2.warpAffine(img.astype(np.float32), M, (W, H), flags=cv2.INTER_CUBIC,
+                          borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
+
+
+def _liquid_cols(img, faces, mode):
+    H, W = img.shape
+    mid = _mid_row(faces, W // 2, mode, H)
+    row = img[int(np.clip(mid, 0, H - 1))]
+    dark = np.nonzero(row < 0.5 * np.percentile(row, 95))[0]
+    return (float(dark.min()), float(dark.max())) if len(dark) else None
+
+
+def _mid_row(faces: Faces, u: float, mode: str, H: int) -> float:
+    ab, bb, _ = faces.bottom
+    vb = ab + bb * u
+    if faces.top is None:
+        return max(vb - 20, 0)
+    at, bt, _ = faces.top
+    return 0.5 * (vb + at + bt * u)
+
+
+def _units(mode: str, si: bool) -> dict:
+    length = "m" if si else "px"
+    u = {"gap": length, "gap_std": length, "volume": f"{length}^3", "volume_left": f"{length}^3",
+         "volume_right": f"{length}^3", "volume_std": f"{length}^3", "tilt": "deg"}
+    if mode == "bridge":
+        for face in ("top", "bottom"):
+            for side in ("left", "right"):
+                u[f"contact_angle_{face}_{side}"] = u[f"contact_angle_{face}_{side}_std"] = "deg"
+    else:
+        u.update({"contact_angle_left": "deg", "contact_angle_right": "deg", "contact_angle_left_std": "deg",
+                  "contact_angle_right_std": "deg", "base_width": length, "base_width_std": length,
+                  "height": length})
+    return u
+
+
+def _invalid(reason: str, mode: str, flags=None) -> dict:
+    return {"mode": mode, "valid": False, "flags": (flags or []) + [reason], "reason": reason,
+            "units": _units(mode, False)}
+
+
+def calibrate_gauge(img: np.ndarray, thickness: float) -> dict:
+    """Pixel size from a slip gauge of known ``thickness`` (m): a dark band across the field.
+    Its two long edges are found along columns, fitted with lines; the perpendicular
+    distance between them gives the thickness in px."""
+    img = np.asarray(img, dtype=np.float64)
+    if img.ndim == 3:
+        img = img.mean(axis=2)
+    H, W = img.shape
+    cols = np.arange(6, W - 6, 2)
+    sub = img[:, cols]
+    bright = np.percentile(sub, 90, axis=0)
+    dark = np.percentile(sub, 5, axis=0)
+    thr = 0.5 * (bright + dark)
+    top = column_crossings(img, cols, thr, from_top=True)
+    bottom = column_crossings(img, cols, thr, from_top=False)
+    ft = robust_line(cols.astype(float), top)
+    fb = robust_line(cols.astype(float), bottom)
+    if not (np.isfinite(ft[0]) and np.isfinite(fb[0])) or ft[3] < 10 or fb[3] < 10:
+        raise ValueError("no slip gauge found: expected a dark band across the image")
+    b = 0.5 * (ft[1] + fb[1])
+    u0 = W / 2
+    px = ((fb[0] + fb[1] * u0) - (ft[0] + ft[1] * u0)) / math.sqrt(1 + b * b)
+    px_std = math.hypot(ft[2] / math.sqrt(ft[3]), fb[2] / math.sqrt(fb[3]))
+    size = thickness / px
+    return {"pixel_size": size, "pixel_size_std": size * px_std / px, "thickness_px": px,
+            "tilt": math.degrees(math.atan(b)), "units": {"pixel_size": "m/px", "pixel_size_std": "m/px",
+                                                          "thickness_px": "px", "tilt": "deg"}}
