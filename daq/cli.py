@@ -390,9 +390,10 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--listen", help="tcp://HOST:PORT (or pty) for a single instrument")
     s.set_defaults(func=cmd_sim)
 
-    from . import model_cli
+    from . import image_cli, model_cli
 
     model_cli.add_parser(sub)
+    image_cli.add_parser(sub)
     return p
 
 
@@ -415,6 +416,8 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("capillab: interrupted", file=sys.stderr)
         return 1
+    except BrokenPipeError:          # the reader of our output went away (| head)
+        return 0
 
 
 if __name__ == "__main__":

@@ -51,7 +51,8 @@ def find_faces(img: np.ndarray, mode: str = "bridge", avoid: tuple[float, float]
     if avoid is not None:
         cols = cols[(cols < avoid[0]) | (cols > avoid[1])]
     td, bd, br = _levels(img, cols)
-    good = (br - np.maximum(td, bd)) > 0.2 * np.max(br)
+    darkest = np.maximum(td, bd) if mode == "bridge" else bd
+    good = (br - darkest) > 0.2 * np.max(br)
     cols, td, bd, br = cols[good], td[good], bd[good], br[good]
     if len(cols) < 10:
         raise ValueError("no solid face found: the image has no dark band at its bottom edge")
@@ -319,6 +320,11 @@ def measure(img: np.ndarray, reference: np.ndarray | None = None, mode: str = "b
     rows = np.arange(int(math.ceil(v_top + margin)), int(math.floor(v_bottom - margin)) + 1)
     rows = rows[(rows > 0) & (rows < H - 1)]
     pts = _rows_edges(ratio, rows, blur)
+    if len(rows):
+        at_border = np.mean((ratio[rows, 1] < 0.6) | (ratio[rows, -2] < 0.6))
+        if at_border > 0.2:
+            return _invalid("the meniscus is truncated by the frame (it reaches the image's side)", mode,
+                            ["profile touches the frame"])
     if len(pts) < 10:
         return _invalid("no meniscus found between the solids", mode)
     P = np.array(pts)
@@ -347,7 +353,18 @@ def measure(img: np.ndarray, reference: np.ndarray | None = None, mode: str = "b
         gap = (v_bot_axis - v_top_axis) * math.cos(math.atan(bb))
         gap_std = math.hypot(sb, st) / math.sqrt(max(len(P), 1)) + 0.0
     else:
-        gap = float(max(nL.max(), nR.max()))
+        # the apex: the first drop into the liquid down the axis column
+        col = int(round(min(max(u_axis, 0), W - 1)))
+        column = np.median(ratio[:, max(col - 2, 0):col + 3], axis=1)
+        v_apex = crossing(column, 0.85, 0, 1)      # the lens core keeps the axis brighter than 0.55
+        if v_apex is not None:
+            k = int(v_apex)
+            d = int(3 * blur + 3)
+            above = np.median(column[max(k - d - 6, 0):max(k - d, 1)])
+            below = np.median(column[k + d:k + d + 4])
+            refined = crossing(column, 0.5 * (above + below), 0, 1)
+            v_apex = refined if refined is not None else v_apex
+        gap = float(n_of(u_axis, v_apex)) if v_apex is not None else float(max(nL.max(), nR.max()))
         gap_std = 0.5
     excl = 3.0 * blur + 1.5
     window = max(_WFRAC * gap, 20.0)
@@ -378,6 +395,9 @@ def measure(img: np.ndarray, reference: np.ndarray | None = None, mode: str = "b
         if mode == "bridge" and ("top", side) in arcs:
             x = np.linspace(n_s[inner][-1], gap, 50)
             vol += np.trapezoid(math.pi * _arc_r(arcs[("top", side)], gap - x, r_s[inner][-1]) ** 2, x)
+        elif mode == "sessile" and gap > n_s[inner][-1]:
+            # the cap above the last measured row, as a paraboloid up to the apex
+            vol += 0.5 * math.pi * r_s[inner][-1] ** 2 * (gap - n_s[inner][-1])
         vols[side] = float(vol)
     if len(vols) < 2:
         return _invalid("the meniscus profile is incomplete (truncated?)", mode, flags)

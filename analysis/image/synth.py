@@ -168,3 +168,34 @@ def render_gauge(width=1024, height=768, thickness=500.0, tilt=0.5, blur=1.5, no
     img = cv2.GaussianBlur(img, (0, 0), blur)
     img += rng.normal(0.0, noise * 180.0, img.shape).astype(np.float32)
     return img, {"thickness": thickness, "tilt": tilt}
+
+
+def render_sessile(width=1024, height=768, base_radius=220.0, theta=70.0, tilt=0.0, blur=1.5, noise=0.01,
+                   baseline=560.0, wet=True, seed=2, rng=None):
+    """A sessile drop (zero-gravity spherical cap: exact Young-Laplace) of base radius and
+    contact angle on an opaque substrate whose face is at row ``baseline``."""
+    import cv2
+
+    rng = rng if rng is not None else np.random.default_rng(seed)
+    th = math.radians(theta)
+    R = base_radius / math.sin(th)
+    z0 = -R * math.cos(th)
+    h = R * (1 - math.cos(th))
+    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
+    phi = math.radians(tilt)
+    du, dv = u - width / 2, v - baseline
+    X = du * math.cos(phi) + dv * math.sin(phi)
+    Z = -(-du * math.sin(phi) + dv * math.cos(phi))
+    c_solid = np.clip(0.5 - Z, 0.0, 1.0)
+    transmission = 1.0 - c_solid * 0.96
+    if wet:
+        d = np.hypot(X, Z - z0) - R
+        c_liq = np.clip(0.5 - d, 0.0, 1.0) * (Z > -0.5)
+        core = 0.55 * np.exp(-(X / (0.25 * base_radius)) ** 2)
+        transmission = transmission * (1.0 - c_liq * (1.0 - (0.1 + core)))
+    img = (200.0 * (1.0 + 0.1 * (u / width - 0.5)) * (0.1 + 0.9 * transmission)).astype(np.float32)
+    if blur > 0:
+        img = cv2.GaussianBlur(img, (0, 0), blur)
+    img += rng.normal(0.0, noise * 180.0, img.shape).astype(np.float32)
+    volume = math.pi * h * h * (3 * R - h) / 3.0
+    return img, {"theta": theta, "base_width": 2 * base_radius, "height": h, "volume": volume, "tilt": tilt}
