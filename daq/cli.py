@@ -109,7 +109,8 @@ def cmd_run(args) -> int:
                 metadata["liquid"] = liquid(sample["liquid"]).as_dict()
             except ValueError as exc:
                 raise ConfigError(f"bench config [sample]: {exc}") from None
-        recorder = RunRecorder(path, proto_cls.NAME, metadata, protocol.streams())
+        images = protocol.images(bench_config) if hasattr(protocol, "images") else None
+        recorder = RunRecorder(path, proto_cls.NAME, metadata, protocol.streams(), images=images)
         instruments = Instruments(bench_config, in_process=bench.in_process if bench else None)
         status, reason, result = "failed", "", None
         try:

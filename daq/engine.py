@@ -113,6 +113,9 @@ class RunContext:
         """A time.monotonic instant on the run clock."""
         return t_monotonic - self.recorder.t0
 
+    def record_frame(self, camera: str, frame) -> None:
+        self.recorder.record_frame(camera, self.run_time(frame.timestamp), frame.image)
+
     def record_block(self, stream: str, times, values) -> None:
         self.recorder.record_block(stream, times, values)
         self._guard(stream, times, values)

@@ -17,14 +17,15 @@ from .errors import ConfigError
 from .units import parse_quantity
 
 DRIVERS = ("keyence-lkg3000", "keyence-lkg5000", "pi-gcs2", "pi-gcs1", "cantilever", "ft-s270",
-           "lc-2440", "nidaq", "scpi-dmm", "simulated-ai", "agilent-33220a", "agilent-33500", "piezo", "analog-displacement")
+           "lc-2440", "nidaq", "scpi-dmm", "simulated-ai", "agilent-33220a", "agilent-33500", "piezo", "analog-displacement", "opencv-camera",
+           "folder-camera", "simulated-camera")
 #: drivers built on another instrument of the bench (named by ``sensor``, ``input`` or ``generator``)
 _ON_OTHER = {"cantilever": "sensor", "ft-s270": "input", "lc-2440": "input", "piezo": "generator",
              "analog-displacement": "input"}
 PIEZO_KEYS = {"gain": "", "v_min": "V", "v_max": "V", "current_limit": "A", "stroke_per_volt": "m/V",
               "max_stroke": "m", "capacitance": "F"}
 #: drivers with no transport URL
-_NO_URL = {"nidaq", "simulated-ai"}
+_NO_URL = {"nidaq", "simulated-ai", "opencv-camera", "folder-camera", "simulated-camera"}
 
 
 def validate_bench(config: dict) -> None:
@@ -80,10 +81,19 @@ class Instruments:
 
     def _open(self, name: str, spec: dict):
         driver = spec["driver"]
-        if driver == "simulated-ai":
+        if driver in ("simulated-ai", "simulated-camera"):
             if name not in self.in_process:
-                raise ConfigError(f"instruments.{name}: a simulated-ai exists only inside 'capillab run --sim'")
+                raise ConfigError(f"instruments.{name}: a {driver} exists only inside 'capillab run --sim'")
             return self.in_process[name]
+        if driver in ("opencv-camera", "folder-camera"):
+            from capillab.drivers.camera import FolderCamera, OpenCVCamera
+
+            size = spec.get("pixel_size")
+            size = parse_quantity(size, "m", f"instruments.{name}.pixel_size") if size is not None else None
+            if driver == "folder-camera":
+                return FolderCamera(str(spec.get("folder", "")), size, name=name, loop=bool(spec.get("loop", False)))
+            source = spec.get("source", 0)
+            return OpenCVCamera(int(source) if str(source).isdigit() else str(source), size, name=name)
         if driver == "nidaq":
             return NIDaqVoltageInput(list(spec["channels"]), name=name,
                                      v_range=float(spec.get("range", 10.0)),

@@ -18,6 +18,7 @@ import numpy as np
 from capillab import __version__
 
 FORMAT_VERSION = "1.0"
+IMAGE_SCALE = 256.0
 EVENT_DTYPE = np.dtype([("time", "<f8"), ("kind", "S24"), ("cycle", "<i4"), ("detail", "S232")])
 
 
@@ -50,7 +51,8 @@ def unique_run_path(out_dir: str | Path, protocol: str) -> Path:
 
 class RunRecorder:
     def __init__(self, path: str | Path, protocol: str, metadata: dict,
-                 streams: dict[str, str], flush_interval: float = 0.5, compression: str | None = None):
+                 streams: dict[str, str], flush_interval: float = 0.5, compression: str | None = None,
+                 images: dict[str, tuple[int, int]] | None = None):
         self.path = Path(path)
         self.protocol = protocol
         self._lock = threading.RLock()
@@ -88,6 +90,18 @@ class RunRecorder:
             v.attrs["units"] = unit
         ev = f.create_dataset("events", shape=(0,), maxshape=(None,), dtype=EVENT_DTYPE, chunks=(256,))
         ev.attrs["time_units"] = "s"
+        self.images = dict(images or {})
+        if self.images:
+            ig = f.create_group("images")
+            for name, (h, w) in self.images.items():
+                cg = ig.create_group(name)
+                fr = cg.create_dataset("frames", shape=(0, h, w), maxshape=(None, h, w), dtype="<u2",
+                                       chunks=(1, h, w))
+                fr.attrs["scale"] = IMAGE_SCALE
+                fr.attrs["description"] = "grey level x scale, rounded (uint16)"
+                t = cg.create_dataset("time", shape=(0,), maxshape=(None,), dtype="<f8", chunks=(256,))
+                t.attrs["units"] = "s"
+                cg.attrs["pixel_size"] = np.nan
         f.swmr_mode = True
         self._file = f
 
@@ -113,6 +127,19 @@ class RunRecorder:
             vs.append(values)
         self.taps.feed(stream, times, values)
         self.maybe_flush()
+
+    def record_frame(self, camera: str, t: float, image: np.ndarray) -> None:
+        """One camera frame, written at once (frames are large; they do not wait for a flush)."""
+        with self._lock:
+            g = self._file["images"][camera]
+            fr, tt = g["frames"], g["time"]
+            n = fr.shape[0]
+            fr.resize((n + 1,) + fr.shape[1:])
+            fr[n] = np.clip(np.rint(np.asarray(image, dtype=np.float64) * IMAGE_SCALE), 0, 65535).astype("<u2")
+            tt.resize((n + 1,))
+            tt[n] = t
+            fr.flush()
+            tt.flush()
 
     def event(self, kind: str, t: float | None = None, cycle: int = -1, detail: str = "") -> None:
         with self._lock:

@@ -15,6 +15,7 @@ PROTOCOLS = {
     "lateral-dynamic": "lateral:LateralDynamic",
     "calibrate-beam": "calibrations:CalibrateBeam",
     "calibrate-shuttle": "calibrations:CalibrateShuttle",
+    "calibrate-camera": "calibrations:CalibrateCamera",
     "stream": "stream:Stream",
 }
 

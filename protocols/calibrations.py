@@ -169,3 +169,63 @@ class CalibrateShuttle:
         return (f"shuttle stiffness: {r['stiffness_resonance']:.4g} N/m by resonance ({r['resonance_frequency']:.4g} Hz), "
                 f"{r['stiffness_force']:.4g} N/m by a known force; they agree within {100 * r['agreement']:.2f} %"
                 f"\ncalibration file: {r['calibration_file']}")
+
+
+class CalibrateCamera:
+    NAME = "calibrate-camera"
+    BENCH = "camera"
+    STREAMS: dict = {}
+    SETTINGS = {
+        "gauge": Setting(1e-3, "m", help="thickness of the slip gauge"),
+        "frames": Setting(5, kind=int, help="frames of the gauge to average"),
+        "width": Setting(1024, kind=int, help="frame width of the camera (for the run file)"),
+        "height": Setting(768, kind=int, help="frame height of the camera"),
+    }
+
+    def __init__(self, settings):
+        self.s = settings
+        if settings["frames"] < 1:
+            raise ConfigError("setting frames must be at least 1")
+
+    def streams(self):
+        return {}
+
+    def images(self, bench_config) -> dict:
+        return {"camera": (self.s["height"], self.s["width"])}
+
+    def run(self, ctx) -> None:
+        cam = ctx.role("camera")
+        ctx.prompt(f"place the {self.s['gauge'] * 1e3:g} mm slip gauge in the field of view", action="show_gauge")
+        for i in range(self.s["frames"]):
+            frame = cam.grab()
+            if frame.image.shape != (self.s["height"], self.s["width"]):
+                raise ConfigError(f"the camera gives {frame.image.shape[1]}x{frame.image.shape[0]} frames; "
+                                  f"set width and height")
+            ctx.record_frame("camera", frame)
+            ctx.checkpoint()
+        ctx.prompt("take the slip gauge away", action="wet")
+
+    @staticmethod
+    def analyze(run) -> dict:
+        from capillab.analysis.image.measure import calibrate_gauge
+        from capillab.analysis.runfile import read_frames
+
+        settings = run.meta("settings", {}) or {}
+        gauge = float(settings.get("gauge", 1e-3))
+        frames, times, _ = read_frames(run.path, "camera")
+        if len(frames) == 0:
+            raise ValueError(f"{run.path}: no frames recorded")
+        each = [calibrate_gauge(f, gauge)["pixel_size"] for f in frames]
+        mean = calibrate_gauge(frames.mean(axis=0), gauge)
+        out = {"pixel_size": mean["pixel_size"], "pixel_size_std": float(np.std(each, ddof=1)) if len(each) > 1
+               else mean["pixel_size_std"], "frames": len(frames), "gauge": gauge, "tilt": mean["tilt"],
+               "status": run.status, "units": {"pixel_size": "m/px", "pixel_size_std": "m/px", "gauge": "m",
+                                                "tilt": "deg"}}
+        out["calibration_file"] = str(write_calibration(run, "camera", {"pixel_size": out["pixel_size"],
+                                                                       "pixel_size_std": out["pixel_size_std"]}))
+        return out
+
+    @staticmethod
+    def summary(r):
+        return (f"pixel size {r['pixel_size']:.6g} +- {r['pixel_size_std']:.2g} m/px from {r['frames']} frames of the "
+                f"{r['gauge'] * 1e3:g} mm gauge\ncalibration file: {r['calibration_file']}")

@@ -23,6 +23,8 @@ BENCHES = {
     "lateral": "shuttle (14.8 g on 1 N/m beams) with a 9.4 mm pad over a pad on an M-126/C-863 "
                "stage, R47V500 meniscus; shuttle and pad positions by LC-2440s on one input",
     "lateral-dry": "the same shuttle without liquid, for its calibration",
+    "camera": "the back-lit side camera on a liquid bridge between two pads, with a 1 mm slip gauge "
+              "for calibration (in-process only)",
     "stream": "a buffered analog-input card with two channels: a 10 Hz sine (ai0) and an "
               "FT-S270 on the world's bridge (ai1); in-process only (run --sim)",
 }
@@ -91,6 +93,8 @@ class SimulatedBench:
               host: str = "127.0.0.1") -> "SimulatedBench":
         if name == "harmonic":
             return cls._harmonic(host)
+        if name == "camera":
+            return cls._camera()
         if name in ("lateral", "lateral-dry"):
             return cls._lateral(host, dry=name == "lateral-dry")
         cfg = PullOffWorldConfig(**(world_config or {}))
@@ -129,6 +133,19 @@ class SimulatedBench:
                          "approach_limit": cfg.contact_position - 0.3e-3},
         }
         return cls(world, [lkg, coarse, fine], config)
+
+    @classmethod
+    def _camera(cls):
+        from .camera_sim import SimulatedCamera
+
+        cam = SimulatedCamera()
+        world = _CameraWorld(cam)
+        config = {"bench": {"name": "camera", "simulated": True},
+                  "instruments": {"camera": {"driver": "simulated-camera"}},
+                  "roles": {"camera": "camera"}}
+        bench = cls(world, [], config, {"camera": cam})
+        world.truth = {"pixel_size": cam.true_pixel_size}
+        return bench
 
     @classmethod
     def _lateral(cls, host, dry: bool):
@@ -273,3 +290,20 @@ class SimulatedBench:
         bench = cls(world, [server], config)
         bench.instrument = inst
         return bench
+
+
+class _CameraWorld:
+    """The camera bench's world: what is in front of the camera."""
+
+    def __init__(self, camera):
+        self.camera = camera
+        self.truth = {}
+
+    def show_gauge(self):
+        self.camera.set_view("gauge")
+
+    def dry(self):
+        self.camera.set_view("dry")
+
+    def wet(self):
+        self.camera.set_view("wet")

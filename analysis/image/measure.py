@@ -277,8 +277,10 @@ def _arc_r(circle, m: np.ndarray, near: float) -> np.ndarray:
 
 
 def measure(img: np.ndarray, reference: np.ndarray | None = None, mode: str = "bridge",
-            pixel_size: float | None = None) -> dict:
-    """Measure one image. Lengths in m when ``pixel_size`` (m/px) is given, else in px."""
+            pixel_size: float | None = None, refine: bool = True) -> dict:
+    """Measure one image. Lengths in m when ``pixel_size`` (m/px) is given, else in px.
+    ``refine=False`` keeps the circle fits' contact angles (faster, for live views; about
+    1-2 deg less accurate at oblique contacts) instead of the local Young-Laplace fits."""
     flags: list[str] = []
     img = np.asarray(img, dtype=np.float64)
     if img.ndim == 3:
@@ -291,23 +293,21 @@ def measure(img: np.ndarray, reference: np.ndarray | None = None, mode: str = "b
             raise ValueError(f"the reference is {reference.shape[1]}x{reference.shape[0]}, the image "
                              f"{img.shape[1]}x{img.shape[0]}")
     H, W = img.shape
-    try:
-        if reference is not None:
-            faces = find_faces(reference, mode)
-        else:
+    if reference is not None:
+        try:
+            faces, tilt, reference = _prepared(reference, mode)
+        except ValueError as exc:
+            return _invalid(str(exc), mode)
+        if abs(tilt) > 1e-4:
+            img = _rotate(img, tilt)
+    else:
+        try:
             first = find_faces(img, mode)
             faces = find_faces(img, mode, avoid=_liquid_cols(img, first, mode))
-    except ValueError as exc:
-        return _invalid(str(exc), mode)
-    tilt = math.atan(faces.bottom[1] if faces.top is None else 0.5 * (faces.bottom[1] + faces.top[1]))
-    if abs(tilt) > 1e-4:
-        # rotate so the faces run along the rows: no scanline then cuts a face
-        img = _rotate(img, tilt)
-        if reference is not None:
-            reference = _rotate(reference, tilt)
-        try:
-            faces = find_faces(reference if reference is not None else img, mode,
-                               avoid=None if reference is not None else _liquid_cols(img, faces, mode))
+            tilt = math.atan(faces.bottom[1] if faces.top is None else 0.5 * (faces.bottom[1] + faces.top[1]))
+            if abs(tilt) > 1e-4:
+                img = _rotate(img, tilt)
+                faces = find_faces(img, mode, avoid=_liquid_cols(img, faces, mode))
         except ValueError as exc:
             return _invalid(str(exc), mode)
     ratio = _normalise(img, reference, faces)
@@ -378,8 +378,11 @@ def measure(img: np.ndarray, reference: np.ndarray | None = None, mode: str = "b
             if c is None:
                 flags.append(f"too few points next to the {face} face on the {side}")
                 continue
-            theta, std, r0 = _contact_yl(r_arr, m_arr, excl, excl + window_yl, (c[0], c[2][3]))
-            angles[(face, side)] = (theta, math.hypot(std, 0.0) if math.isfinite(std) else c[1])
+            if refine:
+                theta, std, r0 = _contact_yl(r_arr, m_arr, excl, excl + window_yl, (c[0], c[2][3]))
+                angles[(face, side)] = (theta, std if math.isfinite(std) else c[1])
+            else:
+                angles[(face, side)] = (c[0], c[1])
             arcs[(face, side)] = c[2]
     vols = {}
     for side, n_arr, r_arr in (("left", nL, rL), ("right", nR, rR)):
@@ -435,6 +438,25 @@ def measure(img: np.ndarray, reference: np.ndarray | None = None, mode: str = "b
     res["flags"] = flags
     res["units"] = _units(mode, pixel_size is not None)
     return res
+
+
+_PREPARED: dict = {}
+
+
+def _prepared(reference: np.ndarray, mode: str):
+    """Faces, tilt and the rotated reference, computed once per reference image (a stream
+    of frames against one dry reference pays for it once)."""
+    key = (id(reference), reference.shape, mode, float(reference[::97, ::89].sum()))
+    if key not in _PREPARED:
+        faces = find_faces(reference, mode)
+        tilt = math.atan(faces.bottom[1] if faces.top is None else 0.5 * (faces.bottom[1] + faces.top[1]))
+        rotated = _rotate(reference, tilt) if abs(tilt) > 1e-4 else reference
+        if rotated is not reference:
+            faces = find_faces(rotated, mode)
+        if len(_PREPARED) > 8:
+            _PREPARED.clear()
+        _PREPARED[key] = (faces, tilt, rotated)
+    return _PREPARED[key]
 
 
 def _rotate(img: np.ndarray, angle: float) -> np.ndarray:
