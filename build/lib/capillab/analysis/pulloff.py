@@ -40,7 +40,10 @@ def analyze_cycles(t, force, deflection, t_pos, position, events) -> list[dict]:
             continue
         i_peak = int(np.argmin(np.where(window, force, np.inf)))
         gap = separation(pos, deflection, contact_position)
-        row = {"cycle": c, "pull_off_force": float(-force[i_peak]),
+        start = ev.get("approach", ev["contact"])
+        stop = ev.get("retracted", end)
+        paused = any(e.kind == "pause" and start <= e.time <= stop for e in events)
+        row = {"cycle": c, "pull_off_force": float(-force[i_peak]), "paused": paused,
                "pull_off_separation": float(gap[i_peak]), "contact_position": contact_position,
                "ruptured": "rupture" in ev}
         if "rupture" in ev:
@@ -97,6 +100,7 @@ def analyze_run(run: Run) -> dict:
         "rupture_distance": [c["rupture_distance"] for c in cycles],
         "pull_off_separation": [c["pull_off_separation"] for c in cycles],
         "contact_position": [c["contact_position"] for c in cycles],
+        "paused_cycles": [c["cycle"] for c in cycles if c["paused"]],
     }
     if sample:
         result.update(model_for_sample(sample))

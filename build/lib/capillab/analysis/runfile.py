@@ -97,3 +97,13 @@ def read_run(path: str | Path) -> Run:
         if "results" in f and "json" in f["results"].attrs:
             run.results = json.loads(_attr(f["results"].attrs["json"]))
     return run
+
+
+def read_frames(path: str | Path, camera: str) -> tuple[np.ndarray, np.ndarray, dict]:
+    """The frames of ``camera`` (float grey levels), their times and the group's attributes."""
+    with h5py.File(path, "r", swmr=True) as f:
+        if "images" not in f or camera not in f["images"]:
+            raise RunFileError(f"{path}: no frames from camera {camera!r}")
+        g = f["images"][camera]
+        scale = float(g["frames"].attrs.get("scale", 1.0))
+        return g["frames"][...].astype(np.float64) / scale, g["time"][...], {k: _attr(v) for k, v in g.attrs.items()}

@@ -92,6 +92,10 @@ def cmd_run(args) -> int:
                                     file_settings, overrides)
         protocol = proto_cls(settings)
         sample = dict(bench_config.get("sample", {}))
+        from .interlocks import Interlocks
+
+        interlocks = Interlocks()
+        interlocks.add_from_config(bench_config.get("interlocks", {}), protocol.streams())
         path = unique_run_path(args.out, proto_cls.NAME)
         metadata = {
             "operator": args.operator, "sample": sample, "settings": settings,
@@ -105,8 +109,9 @@ def cmd_run(args) -> int:
                 metadata["liquid"] = liquid(sample["liquid"]).as_dict()
             except ValueError as exc:
                 raise ConfigError(f"bench config [sample]: {exc}") from None
-        recorder = RunRecorder(path, proto_cls.NAME, metadata, proto_cls.STREAMS)
-        instruments = Instruments(bench_config)
+        images = protocol.images(bench_config) if hasattr(protocol, "images") else None
+        recorder = RunRecorder(path, proto_cls.NAME, metadata, protocol.streams(), images=images)
+        instruments = Instruments(bench_config, in_process=bench.in_process if bench else None)
         status, reason, result = "failed", "", None
         try:
             try:
@@ -119,6 +124,8 @@ def cmd_run(args) -> int:
             ids = instruments.identities()
             ctx = RunContext(instruments, recorder, settings, sample, simulated=bool(args.sim),
                              assume_yes=args.yes)
+            ctx.interlocks = interlocks
+            ctx.simulator = bench
             status, reason = run_protocol(protocol, ctx)
             end_meta = {"instruments": ids}
             if bench is not None:
@@ -257,6 +264,27 @@ def cmd_runs(args) -> int:
     return 0
 
 
+def cmd_protocols(args) -> int:
+    from capillab import protocols
+
+    names = [args.name] if args.name else list(protocols.PROTOCOLS)
+    for name in names:
+        try:
+            cls = protocols.load(name)
+        except KeyError:
+            raise ConfigError(f"unknown protocol {name!r} (known: {', '.join(protocols.PROTOCOLS)})") from None
+        doc = (cls.__doc__ or sys.modules[cls.__module__].__doc__ or "").strip().splitlines()
+        print(f"{name}  (simulated bench: {cls.BENCH})")
+        if doc:
+            print(f"    {doc[0]}")
+        for key, spec in cls.SETTINGS.items():
+            default = "(from the bench)" if spec.default is None else spec.default
+            unit = f" {spec.unit}" if spec.unit and spec.default is not None else ""
+            print(f"    {key:<20} {str(default) + unit:<22} {spec.help}")
+        print()
+    return 0
+
+
 def cmd_recover(args) -> int:
     from .recorder import recover
 
@@ -346,6 +374,10 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--json", action="store_true")
     rl.set_defaults(func=cmd_runs)
 
+    pr = sub.add_parser("protocols", help="the protocols and their settings")
+    pr.add_argument("name", nargs="?")
+    pr.set_defaults(func=cmd_protocols)
+
     rc = sub.add_parser("recover", help="write a clean copy of a run file whose process died")
     rc.add_argument("file")
     rc.add_argument("--out")
@@ -359,9 +391,10 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--listen", help="tcp://HOST:PORT (or pty) for a single instrument")
     s.set_defaults(func=cmd_sim)
 
-    from . import model_cli
+    from . import image_cli, model_cli
 
     model_cli.add_parser(sub)
+    image_cli.add_parser(sub)
     return p
 
 
@@ -384,6 +417,8 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("capillab: interrupted", file=sys.stderr)
         return 1
+    except BrokenPipeError:          # the reader of our output went away (| head)
+        return 0
 
 
 if __name__ == "__main__":

@@ -127,6 +127,51 @@ def model_sphere_plane(args) -> dict:
                             "israelachvili_force": "N"})
 
 
+def _solids(args):
+    kind = args.solid or "sphere"
+    if kind == "sphere":
+        upper = nonpinned.Sphere(_q(args, "radius", "m"))
+    elif kind == "cone":
+        upper = nonpinned.Cone(_angle_rad(args, "half_angle"))
+    elif kind == "truncated-cone":
+        upper = nonpinned.TruncatedCone(_angle_rad(args, "half_angle"), _q(args, "tip_radius", "m"))
+    elif kind == "plane":
+        upper = nonpinned.FlatPunch(_q(args, "radius", "m", required=False) or 1e-3)
+    else:
+        raise ConfigError(f"--solid must be sphere, cone, truncated-cone or plane, got {kind!r}")
+    if (args.lower or "plane") == "plane":
+        lower = nonpinned.Plane()
+    elif args.lower == "cavity":
+        lower = nonpinned.ConicalCavity(_angle_rad(args, "cavity_angle"), _q(args, "cavity_radius", "m"))
+    else:
+        raise ConfigError(f"--lower must be plane or cavity, got {args.lower!r}")
+    return upper, lower
+
+
+def model_meniscus(args) -> dict:
+    """Any upper solid over a plane or a conical cavity."""
+    upper, lower = _solids(args)
+    V = _q(args, "volume", "m^3")
+    g = _gamma(args)
+    t1 = _angle_rad(args, "angle_sphere")
+    t2 = _angle_rad(args, "angle_plane", default=math.degrees(t1))
+    gaps = _gaps(args)
+    sols = nonpinned.force_distance(upper, gaps, V, g, t1, t2, lower=lower)
+    rows = []
+    for d, sol in zip(gaps, sols):
+        if sol is None:
+            rows.append({"gap": d, "force": 0.0, "laplace_force": 0.0, "tension_force": 0.0,
+                         "pressure": math.nan, "wetting_radius": math.nan,
+                         "wetting_radius_lower": math.nan, "ruptured": True})
+        else:
+            rows.append({"gap": d, "force": sol.force, "laplace_force": sol.laplace_force,
+                         "tension_force": sol.tension_force, "pressure": sol.pressure,
+                         "wetting_radius": sol.wetting_radius_solid,
+                         "wetting_radius_lower": sol.wetting_radius_plane, "ruptured": False})
+    return _collapse(rows, {"gap": "m", "force": "N", "laplace_force": "N", "tension_force": "N",
+                            "pressure": "Pa", "wetting_radius": "m", "wetting_radius_lower": "m"})
+
+
 def model_lateral_damping(args) -> dict:
     a = parse_quantity(args.alpha, "", "--alpha")
     m = parse_quantity(args.mass_ratio, "", "--mass-ratio")
@@ -220,6 +265,7 @@ def model_lateral_stiffness(args) -> dict:
 MODELS = {
     "bridge": (model_bridge, "pinned bridge between circular pads (exact, parabolic)"),
     "sphere-plane": (model_sphere_plane, "non-pinned meniscus between a sphere and a plane"),
+    "meniscus": (model_meniscus, "non-pinned meniscus: sphere, cone, truncated cone or plane over a plane or cavity"),
     "lateral-damping": (model_lateral_damping, "tau_d(alpha, m~) of the lateral chip dynamics"),
     "lateral-map": (model_lateral_map, "the tau_d map over an (alpha, m~) grid"),
     "kelvin-voigt": (model_kelvin_voigt, "axial k, b, m of a pinned bridge"),
@@ -231,7 +277,8 @@ def add_parser(sub) -> None:
     m = sub.add_parser("model", help="evaluate a physics model")
     m.add_argument("model", choices=sorted(MODELS))
     for opt in ("radius", "gap", "volume", "surface-tension", "angle-sphere", "angle-plane",
-                "alpha", "mass-ratio", "viscosity", "density", "size", "shift", "liquid", "out"):
+                "alpha", "mass-ratio", "viscosity", "density", "size", "shift", "liquid", "out",
+                "solid", "half-angle", "tip-radius", "lower", "cavity-angle", "cavity-radius"):
         m.add_argument(f"--{opt}")
     m.add_argument("--shape", choices=["circle", "square"], default="circle")
     m.add_argument("--json", action="store_true")
@@ -242,7 +289,7 @@ def run_model(args) -> int:
     from .cli import print_json
 
     func, _ = MODELS[args.model]
-    if args.model in ("bridge", "sphere-plane", "kelvin-voigt", "lateral-stiffness") and args.gap is None:
+    if args.model in ("bridge", "sphere-plane", "meniscus", "kelvin-voigt", "lateral-stiffness") and args.gap is None:
         raise ConfigError(f"model {args.model}: --gap is required")
     if args.model in ("lateral-damping", "lateral-map") and (args.alpha is None or args.mass_ratio is None):
         raise ConfigError(f"model {args.model}: --alpha and --mass-ratio are required")

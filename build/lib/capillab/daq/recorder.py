@@ -18,11 +18,19 @@ import numpy as np
 from capillab import __version__
 
 FORMAT_VERSION = "1.0"
+IMAGE_SCALE = 256.0
 EVENT_DTYPE = np.dtype([("time", "<f8"), ("kind", "S24"), ("cycle", "<i4"), ("detail", "S232")])
 
 
 def _now_iso() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds")
+
+
+def _concat(items: list) -> np.ndarray:
+    """Scalars and blocks appended to one buffer, as one float64 array."""
+    if not any(isinstance(x, np.ndarray) for x in items):
+        return np.asarray(items, dtype=float)
+    return np.concatenate([np.atleast_1d(np.asarray(x, dtype=float)) for x in items])
 
 
 def unique_run_path(out_dir: str | Path, protocol: str) -> Path:
@@ -43,7 +51,8 @@ def unique_run_path(out_dir: str | Path, protocol: str) -> Path:
 
 class RunRecorder:
     def __init__(self, path: str | Path, protocol: str, metadata: dict,
-                 streams: dict[str, str], flush_interval: float = 0.5, compression: str | None = None):
+                 streams: dict[str, str], flush_interval: float = 0.5, compression: str | None = None,
+                 images: dict[str, tuple[int, int]] | None = None):
         self.path = Path(path)
         self.protocol = protocol
         self._lock = threading.RLock()
@@ -53,6 +62,9 @@ class RunRecorder:
         self._last_flush = time.monotonic()
         self.t0 = time.monotonic()
         self.closed = False
+        from .taps import Taps
+
+        self.taps = Taps()
         f = h5py.File(self.path, "w", libver="latest")
         f.attrs["format"] = "capillab-run"
         f.attrs["format_version"] = FORMAT_VERSION
@@ -63,6 +75,7 @@ class RunRecorder:
         f.attrs["end_time"] = ""
         f.attrs["reason"] = ""
         f.attrs["clock"] = "monotonic seconds since start_time"
+        f.attrs["clock_origin_monotonic"] = self.t0
         for key, value in metadata.items():
             f.attrs[key] = value if isinstance(value, str) else json.dumps(value, default=float)
         g = f.create_group("streams")
@@ -77,6 +90,18 @@ class RunRecorder:
             v.attrs["units"] = unit
         ev = f.create_dataset("events", shape=(0,), maxshape=(None,), dtype=EVENT_DTYPE, chunks=(256,))
         ev.attrs["time_units"] = "s"
+        self.images = dict(images or {})
+        if self.images:
+            ig = f.create_group("images")
+            for name, (h, w) in self.images.items():
+                cg = ig.create_group(name)
+                fr = cg.create_dataset("frames", shape=(0, h, w), maxshape=(None, h, w), dtype="<u2",
+                                       chunks=(1, h, w))
+                fr.attrs["scale"] = IMAGE_SCALE
+                fr.attrs["description"] = "grey level x scale, rounded (uint16)"
+                t = cg.create_dataset("time", shape=(0,), maxshape=(None,), dtype="<f8", chunks=(256,))
+                t.attrs["units"] = "s"
+                cg.attrs["pixel_size"] = np.nan
         f.swmr_mode = True
         self._file = f
 
@@ -89,19 +114,39 @@ class RunRecorder:
             ts, vs = self._buffers[stream]
             ts.append(t)
             vs.append(value)
+        self.taps.feed(stream, (t,), (value,))
         self.maybe_flush()
 
     def record_block(self, stream: str, times, values) -> None:
+        """A block of samples (numpy arrays are kept as arrays: no per-sample Python work)."""
+        times = np.asarray(times, dtype=float)
+        values = np.asarray(values, dtype=float)
         with self._lock:
             ts, vs = self._buffers[stream]
-            ts.extend(np.asarray(times, dtype=float).tolist())
-            vs.extend(np.asarray(values, dtype=float).tolist())
+            ts.append(times)
+            vs.append(values)
+        self.taps.feed(stream, times, values)
         self.maybe_flush()
+
+    def record_frame(self, camera: str, t: float, image: np.ndarray) -> None:
+        """One camera frame, written at once (frames are large; they do not wait for a flush)."""
+        with self._lock:
+            g = self._file["images"][camera]
+            fr, tt = g["frames"], g["time"]
+            n = fr.shape[0]
+            fr.resize((n + 1,) + fr.shape[1:])
+            fr[n] = np.clip(np.rint(np.asarray(image, dtype=np.float64) * IMAGE_SCALE), 0, 65535).astype("<u2")
+            tt.resize((n + 1,))
+            tt[n] = t
+            fr.flush()
+            tt.flush()
 
     def event(self, kind: str, t: float | None = None, cycle: int = -1, detail: str = "") -> None:
         with self._lock:
-            self._events.append((self.clock() if t is None else t, kind.encode()[:24], cycle,
-                                 detail.encode("utf-8", "replace")[:232]))
+            row = (self.clock() if t is None else t, kind.encode()[:24], cycle,
+                   detail.encode("utf-8", "replace")[:232])
+            self._events.append(row)
+        self.taps.feed_event(row)
         self.flush()
 
     def maybe_flush(self) -> None:
@@ -117,10 +162,11 @@ class RunRecorder:
                 if not ts:
                     continue
                 for key, data in (("time", ts), ("value", vs)):
+                    arr = _concat(data)
                     ds = f["streams"][name][key]
                     n = ds.shape[0]
-                    ds.resize((n + len(data),))
-                    ds[n:] = np.asarray(data, dtype=float)
+                    ds.resize((n + len(arr),))
+                    ds[n:] = arr
                     ds.flush()
                 ts.clear()
                 vs.clear()

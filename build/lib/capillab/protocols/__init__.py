@@ -1,16 +1,26 @@
 """Experiment procedures, written against instrument interfaces and the run context.
 
 Each module defines a protocol class with NAME, BENCH (the simulated bench it runs on),
-SETTINGS (the schema), STREAMS (channel -> units), ``run(ctx)`` and ``analyze(run)``.
+SETTINGS (the schema), ``streams()`` (channel -> units), ``run(ctx)``, ``analyze(run)`` and
+``summary(result)``; optionally ``hold``/``idle``/``resume`` for pauses.
 """
 from __future__ import annotations
 
 import importlib
 
-PROTOCOLS = {"pull-off": "pull_off"}
+PROTOCOLS = {
+    "pull-off": "pull_off:PullOff",
+    "harmonic": "harmonic:Harmonic",
+    "lateral-static": "lateral:LateralStatic",
+    "lateral-dynamic": "lateral:LateralDynamic",
+    "calibrate-beam": "calibrations:CalibrateBeam",
+    "calibrate-shuttle": "calibrations:CalibrateShuttle",
+    "calibrate-camera": "calibrations:CalibrateCamera",
+    "stream": "stream:Stream",
+}
 
 
 def load(name: str):
     """The protocol class called ``name``; KeyError if there is none."""
-    module = PROTOCOLS[name]
-    return importlib.import_module(f"capillab.protocols.{module}").PROTOCOL
+    module, cls = PROTOCOLS[name].split(":")
+    return getattr(importlib.import_module(f"capillab.protocols.{module}"), cls)

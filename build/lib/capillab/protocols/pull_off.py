@@ -27,18 +27,23 @@ class PullOff:
                                                   "that marks solid contact"),
         "jump_in_force": Setting(10e-6, "N", help="attraction that marks the bridge forming"),
         "rupture_force": Setting(3e-6, "N", help="attraction below which the bridge has ruptured"),
-        "force_limit": Setting(4e-3, "N", help="interlock: stop and fail beyond this force"),
+        "force_limit": Setting(4e-3, "N", help="interlock: stop and fail beyond this force magnitude"),
         "tare": Setting(True, kind=bool, help="zero the force sensor before the first cycle"),
     }
 
+    def streams(self) -> dict:
+        return dict(self.STREAMS)
+
     def __init__(self, settings: dict):
         self.s = settings
+        self._move = None          # (target, velocity) of the move in progress, for resume
+        self._stage = self._force = None
         if settings["approach_limit"] >= settings["approach_start"]:
             from capillab.daq.errors import ConfigError
             raise ConfigError("approach_limit must lie below approach_start")
 
     # --- helpers --------------------------------------------------------------------------
-    def _sample(self, ctx, force_sensor, stage):
+    def _sample(self, ctx, force_sensor, stage, check: bool = True):
         t = ctx.clock()
         if hasattr(force_sensor, "deflection"):
             d = force_sensor.deflection()
@@ -49,28 +54,49 @@ class PullOff:
         ctx.record("deflection", t, d)
         p = stage.position()
         ctx.record("stage_position", ctx.clock(), p)
-        if abs(f) > self.s["force_limit"]:
-            stage.stop()
-            ctx.event("interlock", detail=f"force {f:.4g} N beyond the {self.s['force_limit']:.4g} N limit")
-            raise RunFailed(f"force interlock: {f:.4g} N beyond {self.s['force_limit']:.4g} N; motion stopped")
-        ctx.checkpoint()
+        if check:
+            ctx.checkpoint()
         return f, p
 
-    def _travel(self, ctx, stage, force_sensor, target):
-        stage.set_velocity(self.s["travel_speed"])
+    def _move_to(self, stage, target, velocity):
+        self._move = (target, velocity)
+        stage.set_velocity(velocity)
         stage.move_to(target)
+
+    # --- pause: hold where we are, keep recording, carry on ----------------------------------
+    def hold(self, ctx):
+        self._stage.halt()
+
+    def idle(self, ctx):
+        self._sample(ctx, self._force, self._stage, check=False)
+
+    def resume(self, ctx):
+        if self._move is not None:
+            target, velocity = self._move
+            self._stage.set_velocity(velocity)
+            self._stage.move_to(target)
+
+    def _travel(self, ctx, stage, force_sensor, target):
+        self._move_to(stage, target, self.s["travel_speed"])
         while not stage.on_target():
             self._sample(ctx, force_sensor, stage)
+        self._move = None
 
     # --- the sequence ---------------------------------------------------------------------
     def run(self, ctx) -> None:
         s = self.s
         force_sensor = ctx.role("force")
         stage = ctx.role("stage")
+        self._stage, self._force = stage, force_sensor
         lo, hi = stage.limits()
         for key in ("approach_start", "approach_limit"):
             if not lo <= s[key] <= hi:
                 raise RunFailed(f"{key} {s[key]:.6g} m lies outside the stage limits [{lo:.6g}, {hi:.6g}] m")
+        ctx.interlocks.add("force", -s["force_limit"], s["force_limit"], "setting force_limit")
+        ctx.interlocks.add("stage_position", lo, hi, "stage soft limits")
+        rating = getattr(force_sensor, "trip_level", None)
+        if rating:
+            ctx.interlocks.add("force", -rating, rating, f"{force_sensor.name} rating")
         if hasattr(stage, "servo"):
             stage.servo(True)
             if not stage.referenced():
@@ -84,15 +110,16 @@ class PullOff:
         sample = ctx.sample
         ctx.prompt(f"dispense {sample.get('volume', '?')} m^3 of {sample.get('liquid', '?')} on the gripper")
         for cycle in range(s["cycles"]):
+            ctx.progress(cycle, s["cycles"], "cycles")
             self._cycle(ctx, cycle, stage, force_sensor)
+        ctx.progress(s["cycles"], s["cycles"], "cycles")
         ctx.event("step", detail="back to the approach start")
         self._travel(ctx, stage, force_sensor, s["approach_start"])
 
     def _cycle(self, ctx, cycle, stage, force_sensor):
         s = self.s
         ctx.event("approach", cycle)
-        stage.set_velocity(s["approach_speed"])
-        stage.move_to(s["approach_limit"])
+        self._move_to(stage, s["approach_limit"], s["approach_speed"])
         bridged = False
         f_min = float("inf")
         while True:
@@ -103,6 +130,7 @@ class PullOff:
             f_min = min(f_min, f)
             if f > f_min + s["contact_force"] and (bridged or f > s["contact_force"]):
                 stage.halt()
+                self._move = None
                 ctx.event("contact", cycle, f"force {f:.4g} N at stage {p:.7g} m")
                 break
             if stage.on_target():
@@ -113,8 +141,7 @@ class PullOff:
         while ctx.clock() < end:
             self._sample(ctx, force_sensor, stage)
         ctx.event("retract", cycle)
-        stage.set_velocity(s["retract_speed"])
-        stage.move_to(min(contact_stage + s["retract_distance"], stage.limits()[1]))
+        self._move_to(stage, min(contact_stage + s["retract_distance"], stage.limits()[1]), s["retract_speed"])
         peak = 0.0
         ruptured = False
         while not stage.on_target():
@@ -123,6 +150,7 @@ class PullOff:
             if not ruptured and peak > s["jump_in_force"] and -f < s["rupture_force"]:
                 ruptured = True
                 ctx.event("rupture", cycle, f"after a peak of {peak:.4g} N, stage {p:.7g} m")
+        self._move = None
         if not ruptured:
             ctx.event("no-rupture", cycle, f"bridge still holds {-f:.4g} N at the end of the retract")
         ctx.event("retracted", cycle)

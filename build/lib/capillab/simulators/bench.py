@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from .keyence_sim import KeyenceLKGSim
 from .pi_sim import PIGCSSim
 from .server import PtyServer, TcpServer
@@ -16,12 +18,24 @@ from .world import PullOffWorld, PullOffWorldConfig
 BENCHES = {
     "pull-off": "sphere gripper on an M-126/C-863 stage (+ P-528/E-709), component on a "
                 "cantilever beam read by an LK-G10/LK-G3000 (pty)",
+    "harmonic": "pinned bridge between 1.5 mm pads; top pad on a piezo (33220A over TCP, amplifier, "
+                "stack); LK-G analog displacement and FT-S270 force on one buffered input",
+    "lateral": "shuttle (14.8 g on 1 N/m beams) with a 9.4 mm pad over a pad on an M-126/C-863 "
+               "stage, R47V500 meniscus; shuttle and pad positions by LC-2440s on one input",
+    "lateral-dry": "the same shuttle without liquid, for its calibration",
+    "camera": "the back-lit side camera on a liquid bridge between two pads, with a 1 mm slip gauge "
+              "for calibration (in-process only)",
+    "stream": "a buffered analog-input card with two channels: a 10 Hz sine (ai0) and an "
+              "FT-S270 on the world's bridge (ai1); in-process only (run --sim)",
 }
 INSTRUMENTS = {
     "keyence-lkg3000": "Keyence LK-G3000 + LK-G10 head (serial: pty, or tcp)",
     "keyence-lkg5000": "Keyence LK-G5000 variant (serial: pty, or tcp)",
     "pi-c863": "PI C-863 Mercury with an M-126 stage, GCS 2.0 (tcp)",
     "pi-e709": "PI E-709 with a P-528 stage, GCS 2.0 (tcp)",
+    "pi-e816": "PI E-816 piezo controller, GCS 1 (serial: pty, or tcp)",
+    "agilent-33220a": "Agilent 33220A function generator, SCPI (tcp, VISA TCPIP::...::SOCKET)",
+    "keysight-34461a": "Keysight 34461A digital multimeter, SCPI (tcp, VISA TCPIP::...::SOCKET)",
 }
 
 
@@ -57,6 +71,7 @@ class SimulatedBench:
     world: object
     servers: list = field(default_factory=list)
     config: dict = field(default_factory=dict)
+    in_process: dict = field(default_factory=dict)
 
     @property
     def toml(self) -> str:
@@ -66,13 +81,28 @@ class SimulatedBench:
         for s in self.servers:
             s.stop()
 
+    def act(self, action: str, **params) -> None:
+        """An operator action performed by the world (release the shuttle, hang a mass...)."""
+        method = getattr(self.world, action.replace("-", "_"), None)
+        if method is None:
+            raise ValueError(f"the simulated {self.config['bench']['name']} bench cannot {action!r}")
+        method(**params)
+
     @classmethod
     def start(cls, name: str, listen: str | None = None, world_config: dict | None = None,
               host: str = "127.0.0.1") -> "SimulatedBench":
+        if name == "harmonic":
+            return cls._harmonic(host)
+        if name == "camera":
+            return cls._camera()
+        if name in ("lateral", "lateral-dry"):
+            return cls._lateral(host, dry=name == "lateral-dry")
         cfg = PullOffWorldConfig(**(world_config or {}))
         world = PullOffWorld(cfg)
         if name == "pull-off":
             return cls._pull_off(world, host)
+        if name == "stream":
+            return cls._stream(world)
         if name in INSTRUMENTS:
             return cls._single(world, name, listen, host)
         raise KeyError(name)
@@ -105,29 +135,175 @@ class SimulatedBench:
         return cls(world, [lkg, coarse, fine], config)
 
     @classmethod
+    def _camera(cls):
+        from .camera_sim import SimulatedCamera
+
+        cam = SimulatedCamera()
+        world = _CameraWorld(cam)
+        config = {"bench": {"name": "camera", "simulated": True},
+                  "instruments": {"camera": {"driver": "simulated-camera"}},
+                  "roles": {"camera": "camera"}}
+        bench = cls(world, [], config, {"camera": cam})
+        world.truth = {"pixel_size": cam.true_pixel_size}
+        return bench
+
+    @classmethod
+    def _lateral(cls, host, dry: bool):
+        from .daq_sim import SimulatedVoltageInput
+        from .lateral_world import LateralWorld, LateralWorldConfig
+
+        world = LateralWorld(LateralWorldConfig(liquid=None) if dry else LateralWorldConfig())
+        rng = np.random.default_rng(world.cfg.seed)
+        scale = 0.3e-3                        # LC-2440 analog output, 0.3 mm/V (+-3 mm on +-10 V)
+        noise = 0.1e-6 / scale                # 0.2 um resolution
+        ai = SimulatedVoltageInput({
+            "x": lambda t: world.sample(t, "x") / scale + rng.normal(0.0, noise, len(t)),
+            "e": lambda t: world.sample(t, "e") / scale + rng.normal(0.0, noise, len(t)),
+        }, name="daq")
+        stage = TcpServer(PIGCSSim(world, world.stage, "C-863", reference_position=world.cfg.stage_origin),
+                          host=host)
+        cfg = world.cfg
+        config = {
+            "bench": {"name": "lateral-dry" if dry else "lateral", "simulated": True},
+            "instruments": {
+                "daq": {"driver": "simulated-ai", "channels": "x,e"},
+                "shift_stage": {"driver": "pi-gcs2", "model": "C-863", "url": stage.url},
+                "shuttle_sensor": {"driver": "lc-2440", "input": "daq", "channel": 0, "scale": scale},
+                "shift_sensor": {"driver": "lc-2440", "input": "daq", "channel": 1, "scale": scale},
+            },
+            "roles": {"daq": "daq", "stage": "shift_stage", "shuttle": "shuttle_sensor", "shift": "shift_sensor"},
+            "sample": {"pad_radius": cfg.pad_radius, "gap": cfg.gap, "liquid": cfg.liquid or "",
+                       "shuttle_mass": cfg.shuttle_mass, "shuttle_stiffness": cfg.shuttle_stiffness},
+            "protocol": {"origin": cfg.stage_origin},
+        }
+        return cls(world, [stage], config, {"daq": ai})
+
+    @classmethod
+    def _harmonic(cls, host):
+        from .daq_sim import SimulatedVoltageInput, force_sensor_channel
+        from .harmonic_world import HarmonicWorld, HarmonicWorldConfig
+        from .scpi_sim import Agilent33220ASim
+
+        gen = Agilent33220ASim()
+        world = HarmonicWorld(HarmonicWorldConfig(), gen)
+        rng = np.random.default_rng(world.cfg.seed)
+        holder = {}
+        lkg_volts_per_m = 1e4                      # LK-G analog output, 10 V/mm (assumed scaling)
+        ai = SimulatedVoltageInput({
+            "disp": lambda t: (world.stroke(t) - world.cfg.mean_stroke) * lkg_volts_per_m
+            + rng.normal(0.0, 10e-9 * lkg_volts_per_m, len(t)),
+            "force": force_sensor_channel(world.bottom_force, 2.5e3, 2.5, lambda: holder["ai"].rate or 1e3, rng),
+        }, name="daq")
+        holder["ai"] = ai
+        server = TcpServer(gen, host=host)
+        cfg = world.cfg
+        config = {
+            "bench": {"name": "harmonic", "simulated": True},
+            "instruments": {
+                "daq": {"driver": "simulated-ai", "channels": "disp,force"},
+                "fgen": {"driver": "agilent-33220a", "url": server.url},
+                "piezo": {"driver": "piezo", "generator": "fgen", "gain": cfg.amp_gain, "v_min": -20.0,
+                          "v_max": 120.0, "current_limit": 50e-3, "stroke_per_volt": cfg.stroke_per_volt,
+                          "max_stroke": 15e-6, "capacitance": 1.5e-6},
+                "displacement": {"driver": "analog-displacement", "input": "daq", "channel": 0,
+                                 "scale": 1.0 / lkg_volts_per_m, "offset": 0.0},
+                "force": {"driver": "ft-s270", "input": "daq", "channel": 1, "sensitivity": 2.5e3,
+                          "zero": 2.5, "certificate": "simulated, 2.5 mV/uN"},
+            },
+            "roles": {"daq": "daq", "piezo": "piezo", "displacement": "displacement", "force": "force"},
+            "sample": {"pad_radius": cfg.pad_radius, "gap": cfg.gap, "volume": world.volume,
+                       "liquid": cfg.liquid},
+        }
+        bench = cls(world, [server], config, {"daq": ai})
+        return bench
+
+    @classmethod
+    def _stream(cls, world):
+        import time as _time
+
+        from .daq_sim import SimulatedVoltageInput, force_sensor_channel, sine_channel
+
+        rng = world.rng
+        holder = {}
+
+        def force_at(t):
+            world.advance()
+            return np.full(len(t), world.bridge_force(world.gap()) if world.bridged else 0.0)
+
+        ai = SimulatedVoltageInput({
+            "ai0": sine_channel(10.0, 1.0, 1e-3, rng),
+            "ai1": force_sensor_channel(force_at, 2.5e3, 2.5, lambda: holder["ai"].rate or 1000.0, rng),
+        }, name="daq")
+        holder["ai"] = ai
+        lkg = PtyServer(KeyenceLKGSim(world))
+        config = {"bench": {"name": "stream", "simulated": True},
+                  "instruments": {"daq": {"driver": "simulated-ai", "channels": "ai0,ai1"},
+                                  "lkg": {"driver": "keyence-lkg3000", "url": lkg.url},
+                                  "force": {"driver": "ft-s270", "input": "daq", "channel": 1,
+                                            "sensitivity": 2.5e3, "zero": 2.5,
+                                            "certificate": "simulated, 2.5 mV/uN"}},
+                  "roles": {"daq": "daq", "force": "force", "displacement": "lkg"}}
+        return cls(world, [lkg], config, {"daq": ai})
+
+    @classmethod
     def _single(cls, world, name, listen, host):
+        from .pi_gcs1_sim import PIE816Sim
+        from .scpi_sim import Agilent33220ASim, Dmm34461ASim
+
         port = 0
         if listen:
             if not listen.startswith("tcp://") and listen != "pty":
                 raise ValueError(f"--listen takes tcp://HOST:PORT or pty, got {listen!r}")
             if listen.startswith("tcp://"):
-                hostport = listen[len("tcp://"):]
-                host, _, p = hostport.rpartition(":")
-                port = int(p)
-        if name.startswith("keyence"):
-            inst = KeyenceLKGSim(world, variant=name.split("-")[1])
+                host, _, p = listen[len("tcp://"):].rpartition(":")
+                try:
+                    port = int(p)
+                except ValueError:
+                    raise ValueError(f"--listen: bad port in {listen!r}") from None
+        serial_kind = name.startswith("keyence") or name == "pi-e816"
+        if serial_kind:
+            inst = (KeyenceLKGSim(world, variant=name.split("-")[1]) if name.startswith("keyence")
+                    else PIE816Sim(world))
             server = PtyServer(inst) if not listen or listen == "pty" else TcpServer(inst, host, port)
-            driver = {"driver": name, "url": server.url if isinstance(server, PtyServer)
-                      else f"serial+socket://{server.host}:{server.port}"}
+            url = server.url if isinstance(server, PtyServer) else f"serial+socket://{server.host}:{server.port}"
+            driver = {"driver": name if name.startswith("keyence") else "pi-gcs1", "url": url}
         else:
             if listen == "pty":
-                raise ValueError("PI controllers are served over tcp")
+                raise ValueError(f"{name} is served over tcp")
             if name == "pi-c863":
                 inst = PIGCSSim(world, world.stage, "C-863", reference_position=world.cfg.stage_start)
-            else:
+                driver = {"driver": "pi-gcs2", "model": "C-863"}
+            elif name == "pi-e709":
                 inst = PIGCSSim(world, world.fine, "E-709")
+                driver = {"driver": "pi-gcs2", "model": "E-709"}
+            elif name == "agilent-33220a":
+                inst = Agilent33220ASim()
+                driver = {"driver": "agilent-33220a"}
+            else:
+                inst = Dmm34461ASim()
+                driver = {"driver": "scpi-dmm"}
             server = TcpServer(inst, host, port)
-            driver = {"driver": "pi-gcs2", "model": "C-863" if name == "pi-c863" else "E-709",
-                      "url": server.url}
+            driver["url"] = server.url
+            if name in ("agilent-33220a", "keysight-34461a"):
+                driver["visa"] = f"TCPIP0::{server.host}::{server.port}::SOCKET"
         config = {"bench": {"name": name, "simulated": True}, "instruments": {name: driver}}
-        return cls(world, [server], config)
+        bench = cls(world, [server], config)
+        bench.instrument = inst
+        return bench
+
+
+class _CameraWorld:
+    """The camera bench's world: what is in front of the camera."""
+
+    def __init__(self, camera):
+        self.camera = camera
+        self.truth = {}
+
+    def show_gauge(self):
+        self.camera.set_view("gauge")
+
+    def dry(self):
+        self.camera.set_view("dry")
+
+    def wet(self):
+        self.camera.set_view("wet")

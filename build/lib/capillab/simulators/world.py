@@ -75,6 +75,7 @@ class PullOffWorld:
                           cfg.stage_low, cfg.stage_high, referenced=False)
         self.fine = Axis(cfg.fine_start, 100e-6, 10.0, 0.0, 200e-6, referenced=True)
         self.deflection = 0.0
+        self.hung_mass = 0.0
         self.bridged = False
         self.events: list[tuple[float, str]] = []
         self.history_t: list[float] = []
@@ -92,7 +93,7 @@ class PullOffWorld:
         self.rupture_gap = float(self.table_gap[-1])
         # a drop hanging from the sphere touches the component a little before the rupture gap
         self.formation_gap = 0.5 * self.rupture_gap
-        self.truth = {"pull_off_force": float(-self.table_force[0]),
+        self.truth = {"pull_off_force": float(-self.table_force[0]), "beam_stiffness": self.cfg.beam_stiffness,
                       "rupture_gap": self.rupture_gap,
                       "surface_tension": gamma, "volume": cfg.volume}
 
@@ -132,7 +133,7 @@ class PullOffWorld:
                     self.bridged = False
                     self.events.append((self.t, "rupture"))
                 # force on the beam, upwards positive, and its derivative wrt the deflection
-                f, dfdd = -cfg.beam_stiffness * self.deflection, -cfg.beam_stiffness
+                f, dfdd = -cfg.beam_stiffness * self.deflection - self.hung_mass * 9.81, -cfg.beam_stiffness
                 if self.bridged:
                     f -= self.bridge_force(gap)          # pull on the lower solid = -F_upper
                     dfdd += self._bridge_slope(gap)      # d(-F(z - d))/dd = F'(gap)
@@ -145,6 +146,12 @@ class PullOffWorld:
             if len(self.history_t) > 400000:
                 del self.history_t[:200000]
                 del self.history_d[:200000]
+
+    def hang_mass(self, mass: float) -> None:
+        """A proof mass hung on the beam (an operator action); 0 takes it off."""
+        with self.lock:
+            self.advance()
+            self.hung_mass = mass
 
     def deflection_at(self, times: np.ndarray) -> np.ndarray:
         """Beam deflection at past world times (interpolated in the history)."""

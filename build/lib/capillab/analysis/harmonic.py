@@ -1,0 +1,97 @@
+"""Analysis of a harmonic-response run (seed 5.2.2, 4.3.4, appendix E): per frequency the
+amplitude and phase of displacement and force by linear least-squares sine fits with
+uncertainties, the complex transfer function H = F / x, then k, b, m by weighted least
+squares on Re H = k - w^2 m and Im H = w b, the regime per frequency, and the Kelvin-Voigt
+model's k, b, m (4.44-4.46) for the recorded geometry and liquid."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import axial_dynamics
+from .liquids import liquid as find_liquid
+from .runfile import Run
+
+
+def fit_sine(t, y, frequency: float) -> dict:
+    """y = a sin(wt) + b cos(wt) + c: the complex amplitude A (y ~ Re(A e^{iwt}) + c)
+    and its standard deviation from the residuals."""
+    w = 2 * math.pi * frequency
+    X = np.column_stack([np.sin(w * t), np.cos(w * t), np.ones_like(t)])
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    resid = y - X @ coef
+    dof = max(len(y) - 3, 1)
+    sigma2 = float(resid @ resid) / dof
+    cov = sigma2 * np.linalg.inv(X.T @ X)
+    a, b = coef[0], coef[1]
+    amp = complex(b, -a)            # a sin + b cos = Re((b - i a) e^{iwt})
+    std = math.sqrt(max(cov[0, 0], cov[1, 1]))
+    return {"amplitude": amp, "std": std, "offset": float(coef[2]), "rms_residual": math.sqrt(sigma2)}
+
+
+def fit_kbm(freqs, H, H_std) -> dict:
+    """Weighted least squares for (k, b, m) on the real and imaginary parts of H."""
+    w = 2 * np.pi * np.asarray(freqs)
+    H = np.asarray(H)
+    s = np.maximum(np.asarray(H_std), 1e-300)
+    rows = np.vstack([np.column_stack([np.ones_like(w), np.zeros_like(w), -w * w]) / s[:, None],
+                      np.column_stack([np.zeros_like(w), w, np.zeros_like(w)]) / s[:, None]])
+    rhs = np.concatenate([H.real / s, H.imag / s])
+    p, *_ = np.linalg.lstsq(rows, rhs, rcond=None)
+    resid = rhs - rows @ p
+    chi2 = float(resid @ resid) / max(len(rhs) - 3, 1)
+    cov = np.linalg.inv(rows.T @ rows) * max(chi2, 1.0)
+    std = np.sqrt(np.diag(cov))
+    return {"stiffness": float(p[0]), "damping": float(p[1]), "mass": float(p[2]),
+            "stiffness_std": float(std[0]), "damping_std": float(std[1]), "mass_std": float(std[2]),
+            "reduced_chi2": chi2}
+
+
+def analyze_run(run: Run) -> dict:
+    s = run.streams
+    for name in ("displacement", "force"):
+        if name not in s or len(s[name].time) == 0:
+            raise ValueError(f"{run.path}: stream {name!r} is missing or empty")
+    segments = [e for e in run.events if e.kind == "frequency"]
+    ends = {e.cycle: e.time for e in run.events if e.kind == "frequency-end"}
+    freqs, H, H_std, gains, phases = [], [], [], [], []
+    tx, x = s["displacement"].time, s["displacement"].value
+    tf, f = s["force"].time, s["force"].value
+    for e in segments:
+        freq = float(e.detail.split()[0])
+        t0, t1 = e.time, ends.get(e.cycle, tx[-1])
+        mx = (tx >= t0) & (tx <= t1)
+        mf = (tf >= t0) & (tf <= t1)
+        if mx.sum() < 10 or mf.sum() < 10:
+            continue
+        fx = fit_sine(tx[mx] - t0, x[mx], freq)
+        ff = fit_sine(tf[mf] - t0, f[mf], freq)
+        h = ff["amplitude"] / fx["amplitude"]
+        rel = math.hypot(ff["std"] / abs(ff["amplitude"]), fx["std"] / abs(fx["amplitude"]))
+        freqs.append(freq)
+        H.append(h)
+        H_std.append(abs(h) * rel)
+        gains.append(abs(h))
+        phases.append(math.degrees(math.atan2(h.imag, h.real)))
+    if len(freqs) < 3:
+        raise ValueError(f"{run.path}: fewer than three frequencies to fit k, b and m")
+    result = fit_kbm(freqs, H, H_std)
+    result.update({"frequencies": freqs, "gain": gains, "phase": phases, "gain_std": H_std,
+                   "regimes": [axial_dynamics.regime(fr, result["stiffness"], result["damping"],
+                                                     result["mass"]) for fr in freqs]})
+    sample = run.meta("sample", {}) or {}
+    if sample:
+        liq = find_liquid(sample["liquid"])
+        r, gap = float(sample["pad_radius"]), float(sample["gap"])
+        vol = float(sample.get("volume") or math.pi * r * r * gap)
+        kv = axial_dynamics.kelvin_voigt(r, gap, vol, liq.surface_tension, liq.viscosity, liq.density)
+        result.update({"model_stiffness": kv["stiffness"], "model_damping": kv["damping"],
+                       "model_mass": kv["mass"]})
+    result["status"] = run.status
+    result["units"] = {"stiffness": "N/m", "damping": "N s/m", "mass": "kg", "frequencies": "Hz",
+                       "gain": "N/m", "gain_std": "N/m", "phase": "deg", "model_stiffness": "N/m",
+                       "model_damping": "N s/m", "model_mass": "kg"}
+    for k in ("stiffness", "damping", "mass"):
+        result["units"][k + "_std"] = result["units"][k]
+    return result

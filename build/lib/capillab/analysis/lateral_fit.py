@@ -1,0 +1,155 @@
+"""Analysis of the lateral-shuttle experiments (seed 5.3): the static stiffness fit and the
+ring-down fits of the dynamic response, with the model values beside them (4.58, 4.61,
+4.66-4.80)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import curve_fit
+
+from . import lateral
+from .liquids import liquid as find_liquid
+
+
+def line_fit(x, y) -> dict:
+    """y = a x + c by least squares, with standard deviations."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    X = np.column_stack([x, np.ones_like(x)])
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    resid = y - X @ coef
+    dof = max(len(x) - 2, 1)
+    cov = float(resid @ resid) / dof * np.linalg.inv(X.T @ X)
+    ss_tot = float(((y - y.mean()) ** 2).sum())
+    return {"slope": float(coef[0]), "intercept": float(coef[1]), "slope_std": math.sqrt(cov[0, 0]),
+            "intercept_std": math.sqrt(cov[1, 1]),
+            "r2": 1.0 - float(resid @ resid) / ss_tot if ss_tot > 0 else 1.0,
+            "max_residual": float(np.max(np.abs(resid))) if len(resid) else 0.0}
+
+
+def _under(t, A, tau, w, phi, B):
+    return A * np.exp(-t / tau) * np.cos(w * t + phi) + B
+
+
+def _over(t, A, tau, B):
+    return A * np.exp(-t / tau) + B
+
+
+def fit_ringdown(t, x) -> dict:
+    """Fit A exp(-t/tau_c) cos(w t + phi) + B (underdamped) and A exp(-t/tau_c) + B
+    (overdamped); keep the form with the smaller residual."""
+    t = np.asarray(t, float) - t[0]
+    x = np.asarray(x, float)
+    B0 = float(np.mean(x[int(0.8 * len(x)):]))
+    A0 = float(x[0] - B0)
+    centred = x - B0
+    crossings = np.nonzero(np.diff(np.sign(centred)) != 0)[0]
+    results = []
+    env = np.abs(centred)
+    tau0 = max(t[-1] / 5, 1e-3)
+    k = np.nonzero(env < abs(A0) / math.e)[0]
+    if len(k):
+        tau0 = max(t[k[0]], 1e-3)
+    if len(crossings) >= 2:
+        period = 2 * (t[crossings[-1]] - t[crossings[0]]) / max(len(crossings) - 1, 1)
+        w0 = 2 * math.pi / period
+        try:
+            p, cov = curve_fit(_under, t, x, p0=[A0, tau0, w0, 0.0, B0], maxfev=20000)
+            r = x - _under(t, *p)
+            results.append({"form": "underdamped", "tau_c": abs(p[1]), "omega": abs(p[2]), "offset": p[4],
+                            "amplitude": p[0], "rms": float(np.sqrt(np.mean(r * r))),
+                            "tau_c_std": float(np.sqrt(cov[1, 1]))})
+        except (RuntimeError, ValueError):
+            pass
+    try:
+        p, cov = curve_fit(_over, t, x, p0=[A0, tau0, B0], maxfev=20000)
+        r = x - _over(t, *p)
+        results.append({"form": "overdamped", "tau_c": abs(p[1]), "omega": 0.0, "offset": p[2],
+                        "amplitude": p[0], "rms": float(np.sqrt(np.mean(r * r))),
+                        "tau_c_std": float(np.sqrt(cov[1, 1]))})
+    except (RuntimeError, ValueError):
+        pass
+    if not results:
+        raise ValueError("neither the underdamped nor the overdamped form fits this record")
+    return min(results, key=lambda r: r["rms"])
+
+
+def _segments(run, start_kind: str, end_kind: str):
+    ends = {e.cycle: e.time for e in run.events if e.kind == end_kind}
+    return [(e.cycle, e.time, ends.get(e.cycle)) for e in run.events if e.kind == start_kind]
+
+
+def analyze_static(run) -> dict:
+    s = run.streams
+    x_t, x_v, e_v = s["x"].time, s["x"].value, s["e"].value
+    steps = []
+    for cycle, t0, t1 in _segments(run, "record", "record-end"):
+        m = (x_t >= t0) & (x_t <= (t1 if t1 is not None else x_t[-1]))
+        if m.sum() < 5:
+            continue
+        steps.append((float(np.mean(x_v[m])), float(np.mean(e_v[m]))))
+    if len(steps) < 3:
+        raise ValueError(f"{run.path}: fewer than three static steps")
+    x0, e0 = steps[0]
+    x = np.array([a - x0 for a, _ in steps])
+    e = np.array([b - e0 for _, b in steps])
+    settings = run.meta("settings", {}) or {}
+    sample = run.meta("sample", {}) or {}
+    k_sh = float(settings.get("shuttle_stiffness") or 0) or float(sample.get("shuttle_stiffness", 1.0))
+    force = k_sh * x
+    shift = e - x
+    fit = line_fit(shift, force)
+    out = {"lateral_stiffness": fit["slope"], "lateral_stiffness_std": fit["slope_std"], "r2": fit["r2"],
+           "shuttle_stiffness": k_sh, "shift": shift.tolist(), "force": force.tolist(),
+           "pad_shift": e.tolist(), "status": run.status}
+    if sample.get("liquid"):
+        liq = find_liquid(sample["liquid"])
+        R, h = float(sample["pad_radius"]), float(sample["gap"])
+        out["model_lateral_stiffness"] = lateral.circular_lateral_stiffness(R, h, liq.surface_tension)
+        full = -lateral.circular_lateral_force(R, h, liq.surface_tension, shift)
+        out["model_lateral_stiffness_integral"] = line_fit(shift, full)["slope"]
+    out["units"] = {"lateral_stiffness": "N/m", "lateral_stiffness_std": "N/m", "model_lateral_stiffness": "N/m",
+                    "model_lateral_stiffness_integral": "N/m", "shuttle_stiffness": "N/m", "shift": "m",
+                    "force": "N", "pad_shift": "m"}
+    return out
+
+
+def analyze_dynamic(run) -> dict:
+    s = run.streams
+    t_all, x_all = s["x"].time, s["x"].value
+    settings = run.meta("settings", {}) or {}
+    sample = run.meta("sample", {}) or {}
+    skips = [float(v) for v in str(settings.get("fit_skips", "0.02,0.05,0.1")).split(",")]
+    taus, forms, omegas = [], [], []
+    for cycle, t0, t1 in _segments(run, "release", "repeat-end"):
+        m = (t_all >= t0) & (t_all <= (t1 if t1 is not None else t_all[-1]))
+        t, x = t_all[m], x_all[m]
+        if len(t) < 50:
+            continue
+        for skip in skips:
+            k = int(skip * len(t))
+            r = fit_ringdown(t[k:], x[k:])
+            taus.append(r["tau_c"])
+            forms.append(r["form"])
+            omegas.append(r["omega"])
+    if len(taus) < 2:
+        raise ValueError(f"{run.path}: fewer than two ring-down fits")
+    taus = np.array(taus)
+    out = {"tau_c": float(taus.mean()), "tau_c_std": float(taus.std(ddof=1)),
+           "snr": float(taus.mean() / taus.std(ddof=1)) if taus.std(ddof=1) > 0 else float("inf"),
+           "fits": len(taus), "fitted_form": max(set(forms), key=forms.count), "status": run.status}
+    if sample.get("liquid"):
+        liq = find_liquid(sample["liquid"])
+        R, h = float(sample["pad_radius"]), float(sample["gap"])
+        m_sh = float(sample["shuttle_mass"])
+        k_sh = float(settings.get("shuttle_stiffness") or 0) or float(sample["shuttle_stiffness"])
+        k_c = float(settings.get("lateral_stiffness") or 0) or lateral.circular_lateral_stiffness(
+            R, h, liq.surface_tension)
+        d = lateral.dimensionless_numbers(m_sh, k_sh + k_c, liq.viscosity, liq.density, math.pi * R * R, h)
+        model = lateral.damping_time(d["alpha"], d["mass_ratio"])
+        out.update({"tau": d["tau"], "tau_d": out["tau_c"] / d["tau"], "alpha": d["alpha"],
+                    "mass_ratio": d["mass_ratio"], "model_tau_d": model["tau_d"], "regime": model["regime"],
+                    "lateral_stiffness_used": k_c})
+    out["units"] = {"tau_c": "s", "tau_c_std": "s", "tau": "s", "tau_d": "1", "model_tau_d": "1",
+                    "alpha": "1", "mass_ratio": "1", "lateral_stiffness_used": "N/m"}
+    return out

@@ -1,0 +1,117 @@
+"""``capillab image measure|calibrate``: the image pipeline on files, folders and videos."""
+from __future__ import annotations
+
+import sys
+
+from .errors import ConfigError
+from .units import parse_quantity
+
+
+def add_parser(sub) -> None:
+    im = sub.add_parser("image", help="measure menisci on side-view images")
+    isub = im.add_subparsers(dest="image_command", required=True, parser_class=sub._parser_class)
+    m = isub.add_parser("measure", help="contact angles, gap and volume of a bridge or a sessile drop")
+    m.add_argument("images", nargs="+")
+    m.add_argument("--reference", help="dry reference image of the same view")
+    m.add_argument("--scale", help="pixel size (m per pixel, or with units: 2um)")
+    m.add_argument("--calibration", help="calibration file from 'capillab image calibrate --save'")
+    m.add_argument("--mode", choices=["bridge", "sessile"], default="bridge")
+    m.add_argument("--json", action="store_true")
+    m.set_defaults(func=cmd_measure)
+    c = isub.add_parser("calibrate", help="pixel size from a slip-gauge image")
+    c.add_argument("image")
+    c.add_argument("--gauge", required=True, help="gauge thickness (1mm)")
+    c.add_argument("--save", help="write the pixel size to this calibration file (TOML)")
+    c.add_argument("--json", action="store_true")
+    c.set_defaults(func=cmd_calibrate)
+
+
+def _pixel_size(args):
+    if args.scale and args.calibration:
+        raise ConfigError("give --scale or --calibration, not both")
+    if args.scale:
+        value = parse_quantity(args.scale, "m", "--scale")
+        if not value > 0:
+            raise ConfigError("--scale must be positive")
+        return value
+    if args.calibration:
+        from .settings import load_toml
+
+        cam = load_toml(args.calibration, "calibration file").get("camera", {})
+        if "pixel_size" not in cam:
+            raise ConfigError(f"calibration file {args.calibration}: no [camera] pixel_size")
+        return float(cam["pixel_size"])
+    return None
+
+
+def cmd_measure(args) -> int:
+    from capillab.analysis.image import measure as m
+    from capillab.analysis.image.io import ImageError, frames, read_image
+
+    from .cli import print_json
+
+    size = _pixel_size(args)
+    try:
+        ref = read_image(args.reference) if args.reference else None
+    except ImageError as exc:
+        raise ConfigError(str(exc)) from None
+    results = []
+    code = 0
+    for path in args.images:
+        try:
+            for label, frame in frames(path):
+                try:
+                    r = m.measure(frame, ref, mode=args.mode, pixel_size=size)
+                except ValueError as exc:
+                    r = {"valid": False, "flags": [str(exc)], "reason": str(exc)}
+                r["image"] = label
+                results.append(r)
+        except ImageError as exc:
+            print(f"capillab: {exc}", file=sys.stderr)
+            code = 2
+    if args.json:
+        print_json(results[0] if len(results) == 1 else results)
+    else:
+        for r in results:
+            if not r.get("valid"):
+                print(f"{r['image']}: invalid ({'; '.join(r.get('flags', []))})")
+                continue
+            u = r["units"]
+            keys = [k for k in r if k.startswith("contact_angle") and not k.endswith("_std")]
+            angles = ", ".join(f"{k[14:]} {r[k]:.2f} +- {r[k + '_std']:.2f} deg" for k in keys)
+            vol = r["volume"]
+            print(f"{r['image']}: gap {r['gap']:.6g} {u['gap']}, volume {vol:.6g} {u['volume']} "
+                  f"(left {r['volume_left']:.6g}, right {r['volume_right']:.6g}); {angles}"
+                  + (f"; flags: {', '.join(r['flags'])}" if r["flags"] else ""))
+    return code
+
+
+def cmd_calibrate(args) -> int:
+    from capillab.analysis.image.io import ImageError, read_image
+    from capillab.analysis.image.measure import calibrate_gauge
+
+    from .cli import print_json
+
+    thickness = parse_quantity(args.gauge, "m", "--gauge")
+    if not thickness > 0:
+        raise ConfigError("--gauge must be positive")
+    try:
+        img = read_image(args.image)
+    except ImageError as exc:
+        raise ConfigError(str(exc)) from None
+    try:
+        r = calibrate_gauge(img, thickness)
+    except ValueError as exc:
+        print(f"capillab: {args.image}: {exc}", file=sys.stderr)
+        return 1
+    if args.save:
+        with open(args.save, "w") as fh:
+            fh.write(f"# from {args.image}, gauge {thickness!r} m\n[camera]\npixel_size = {r['pixel_size']!r}\n"
+                     f"pixel_size_std = {r['pixel_size_std']!r}\n")
+        r["calibration_file"] = args.save
+    if args.json:
+        print_json(r)
+    else:
+        print(f"pixel size {r['pixel_size']:.6g} +- {r['pixel_size_std']:.2g} m/px "
+              f"(gauge {r['thickness_px']:.3f} px thick, tilt {r['tilt']:.2f} deg)")
+    return 0

@@ -1,0 +1,76 @@
+"""A piezo actuator driven sinusoidally: function generator -> amplifier (gain, output
+range, current limit) -> stack (stroke per volt, maximum stroke, capacitance).
+
+Sine operation is limited by the amplifier's current: f_max = I_max / (pi C V_pp) (seed
+figure 5.8). A drive beyond it, or one whose voltage leaves the stack's range, is refused
+before anything is output, with the limit and the numbers in the message.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .errors import LimitError
+
+
+@dataclass
+class Amplifier:
+    gain: float                 # V out per V in
+    v_min: float                # output range, V
+    v_max: float
+    current_limit: float        # A
+
+
+@dataclass
+class Stack:
+    stroke_per_volt: float      # m/V
+    max_stroke: float           # m
+    capacitance: float          # F
+
+
+class PiezoActuator:
+    def __init__(self, generator, amplifier: Amplifier, stack: Stack, name: str = "piezo"):
+        self.gen, self.amp, self.stack, self.name = generator, amplifier, stack, name
+        self._load_set = False
+
+    def max_frequency(self, stroke_pp: float) -> float:
+        """f_max = I_max / (pi C V_pp) for a peak-to-peak stroke (seed figure 5.8)."""
+        v_pp = stroke_pp / self.stack.stroke_per_volt
+        return self.amp.current_limit / (math.pi * self.stack.capacitance * v_pp)
+
+    def plan_sine(self, frequency: float, stroke_pp: float, mean_stroke: float | None = None) -> dict:
+        """Check a drive and return the generator settings; raises LimitError, sends nothing."""
+        if not (frequency > 0 and stroke_pp > 0):
+            raise LimitError(self.name, f"frequency and stroke must be positive (got {frequency} Hz, {stroke_pp} m)")
+        mean = stroke_pp / 2 if mean_stroke is None else mean_stroke
+        lo, hi = mean - stroke_pp / 2, mean + stroke_pp / 2
+        if lo < -1e-15 or hi > self.stack.max_stroke * (1 + 1e-12):
+            raise LimitError(self.name, f"stroke {lo * 1e6:.3g}..{hi * 1e6:.3g} um leaves the stack's "
+                             f"0..{self.stack.max_stroke * 1e6:.3g} um")
+        v_pp = stroke_pp / self.stack.stroke_per_volt
+        v_mean = mean / self.stack.stroke_per_volt
+        if v_mean - v_pp / 2 < self.amp.v_min - 1e-12 or v_mean + v_pp / 2 > self.amp.v_max + 1e-12:
+            raise LimitError(self.name, f"drive {v_mean - v_pp / 2:.4g}..{v_mean + v_pp / 2:.4g} V leaves the "
+                             f"amplifier's {self.amp.v_min:g}..{self.amp.v_max:g} V")
+        f_max = self.max_frequency(stroke_pp)
+        if frequency > f_max:
+            raise LimitError(self.name, f"{frequency:g} Hz at {v_pp:.4g} Vpp needs more current than the "
+                             f"amplifier's {self.amp.current_limit * 1e3:.4g} mA: f_max = I_max / (pi C V_pp) = "
+                             f"{f_max:.4g} Hz with C = {self.stack.capacitance * 1e6:.4g} uF")
+        return {"frequency": frequency, "vpp": v_pp / self.amp.gain, "offset": v_mean / self.amp.gain,
+                "stack_vpp": v_pp, "f_max": f_max}
+
+    def sine(self, frequency: float, stroke_pp: float, mean_stroke: float | None = None) -> dict:
+        plan = self.plan_sine(frequency, stroke_pp, mean_stroke)
+        if not self._load_set and hasattr(self.gen, "set_load"):
+            self.gen.set_load(None)          # an amplifier input is high impedance
+            self._load_set = True
+        self.gen.sine(plan["frequency"], plan["vpp"], plan["offset"])
+        return plan
+
+    def stop(self) -> None:
+        self.gen.stop()
+
+    def identity(self) -> dict:
+        return {"instrument": self.name, "amplifier": vars(self.amp), "stack": vars(self.stack),
+                "generator": self.gen.identity()}

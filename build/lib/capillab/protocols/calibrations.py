@@ -1,0 +1,231 @@
+"""Calibrations (seed 5.2.1, 5.3.1): the beam's stiffness by proof masses (linearity as in
+figure 5.4) and the shuttle's stiffness by its free resonance with the known mass and by a
+known force. Results go into the run file and into a calibration file beside it
+(``<run>.calibration.toml``), which a bench config can take its values from."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from capillab.analysis import lateral_fit
+from capillab.daq.errors import ConfigError
+from capillab.daq.settings import Setting
+from capillab.daq.units import parse_quantity
+
+from .lateral import record
+
+G = 9.81
+
+
+def write_calibration(run, table: str, values: dict) -> Path:
+    path = Path(str(run.path)[:-3] + ".calibration.toml")
+    lines = [f"# from {Path(run.path).name}", f"[{table}]"]
+    lines += [f"{k} = {float(v)!r}" for k, v in values.items()]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+class CalibrateBeam:
+    NAME = "calibrate-beam"
+    BENCH = "pull-off"
+    STREAMS = {"deflection": "m"}
+    SETTINGS = {
+        "masses": Setting("0,5mg,10mg,20mg,50mg", kind=str, help="proof masses, comma-separated"),
+        "samples": Setting(50, kind=int, help="readings averaged per mass"),
+        "settle": Setting(0.3, "s", help="wait after hanging each mass"),
+        "approach_start": Setting(None, "m", help="stage position well away from the beam"),
+        "approach_limit": Setting(None, "m", help="(unused here; shared with pull-off)"),
+    }
+
+    def __init__(self, settings):
+        self.s = settings
+        try:
+            self.masses = [parse_quantity(m, "kg", "setting masses") for m in settings["masses"].split(",")]
+        except ConfigError:
+            raise
+        if len(self.masses) < 3:
+            raise ConfigError("setting masses: at least three masses")
+
+    def streams(self):
+        return dict(self.STREAMS)
+
+    def run(self, ctx) -> None:
+        stage = ctx.role("stage")
+        sensor = ctx.role("force").sensor        # the beam's displacement sensor
+        if hasattr(stage, "servo"):
+            stage.servo(True)
+            if not stage.referenced():
+                stage.reference()
+        stage.move_to(self.s["approach_start"])
+        stage.wait_on_target()
+        for i, m in enumerate(self.masses):
+            ctx.progress(i, len(self.masses), "masses")
+            ctx.prompt(f"hang the {m * 1e6:g} mg proof mass on the beam", action="hang_mass", mass=m)
+            ctx.sleep(self.s["settle"])
+            ctx.event("mass", i, f"{m!r} kg")
+            for _ in range(self.s["samples"]):
+                ctx.record("deflection", ctx.clock(), sensor.read())
+                ctx.checkpoint()
+            ctx.event("mass-end", i)
+        ctx.prompt("take the proof masses off the beam", action="hang_mass", mass=0.0)
+
+    @staticmethod
+    def analyze(run) -> dict:
+        s = run.streams["deflection"]
+        ends = {e.cycle: e.time for e in run.events if e.kind == "mass-end"}
+        masses, defl = [], []
+        for e in run.events:
+            if e.kind == "mass":
+                m = (s.time >= e.time) & (s.time <= ends.get(e.cycle, s.time[-1]))
+                masses.append(float(e.detail.split()[0]))
+                defl.append(float(np.mean(s.value[m])))
+        force = np.array(masses) * G
+        d = np.array(defl) - defl[0]
+        fit = lateral_fit.line_fit(-d, force)          # weight pulls the beam down
+        full_scale = float(np.max(np.abs(force))) or 1.0
+        out = {"stiffness": fit["slope"], "stiffness_std": fit["slope_std"], "r2": fit["r2"],
+               "linearity": fit["max_residual"] / full_scale, "masses": masses, "deflection": d.tolist(),
+               "status": run.status,
+               "units": {"stiffness": "N/m", "stiffness_std": "N/m", "masses": "kg", "deflection": "m",
+                         "linearity": "fraction of full scale"}}
+        out["calibration_file"] = str(write_calibration(run, "beam", {"stiffness": fit["slope"],
+                                                                     "stiffness_std": fit["slope_std"]}))
+        return out
+
+    @staticmethod
+    def summary(r):
+        return (f"beam stiffness {r['stiffness']:.5g} +- {r['stiffness_std']:.2g} N/m, R^2 {r['r2']:.6f}, "
+                f"linearity {100 * r['linearity']:.3f} % of full scale\ncalibration file: {r['calibration_file']}")
+
+
+class CalibrateShuttle:
+    NAME = "calibrate-shuttle"
+    BENCH = "lateral-dry"
+    STREAMS = {"x": "m", "e": "m"}
+    SETTINGS = {
+        "origin": Setting(None, "m", help="stage position of zero shift"),
+        "rate": Setting(500.0, "Hz", help="sampling rate"),
+        "displacement": Setting(0.5e-3, "m", help="release amplitude for the resonance"),
+        "ring_time": Setting(8.0, "s", help="record of the free ring-down"),
+        "proof_mass": Setting(0.1e-3, "kg", help="mass hung over the pulley for the known force"),
+        "force_time": Setting(8.0, "s", help="record under the known force"),
+        "shuttle_mass": Setting(0.0, "kg", help="the shuttle's equivalent mass (0: the bench's [sample])"),
+    }
+
+    def __init__(self, settings):
+        self.s = settings
+
+    def streams(self):
+        return dict(self.STREAMS)
+
+    def run(self, ctx) -> None:
+        daq, sensors = ctx.role("daq"), {"x": ctx.role("shuttle"), "e": ctx.role("shift")}
+        ctx.event("baseline")
+        record(ctx, daq, sensors, self.s["rate"], 0.5)
+        ctx.event("baseline-end")
+        ctx.prompt(f"push the shuttle by {self.s['displacement'] * 1e3:g} mm and release it", action="release",
+                   displacement=self.s["displacement"])
+        ctx.event("release", 0)
+        record(ctx, daq, sensors, self.s["rate"], self.s["ring_time"])
+        ctx.event("repeat-end", 0)
+        ctx.prompt(f"hang the {self.s['proof_mass'] * 1e3:g} g mass over the pulley", action="apply_force",
+                   force=self.s["proof_mass"] * G)
+        ctx.event("force", 0, f"{self.s['proof_mass'] * G!r} N")
+        record(ctx, daq, sensors, self.s["rate"], self.s["force_time"])
+        ctx.event("force-end", 0)
+        ctx.prompt("take the mass off the pulley", action="apply_force", force=0.0)
+
+    @staticmethod
+    def analyze(run) -> dict:
+        s = run.streams["x"]
+        ev = {e.kind: e for e in run.events}
+        settings = run.meta("settings", {}) or {}
+        sample = run.meta("sample", {}) or {}
+        mass = float(settings.get("shuttle_mass") or 0) or float(sample["shuttle_mass"])
+        base = (s.time >= ev["baseline"].time) & (s.time <= ev["baseline-end"].time)
+        x0 = float(np.mean(s.value[base]))
+        ring = (s.time >= ev["release"].time) & (s.time <= ev["repeat-end"].time)
+        r = lateral_fit.fit_ringdown(s.time[ring], s.value[ring])
+        k_res = mass * (r["omega"] ** 2 + 1.0 / r["tau_c"] ** 2)
+        held = (s.time >= ev["force"].time) & (s.time <= ev["force-end"].time)
+        rf = lateral_fit.fit_ringdown(s.time[held], s.value[held])
+        force = float(ev["force"].detail.split()[0])
+        k_force = force / (rf["offset"] - x0)
+        mean = 0.5 * (k_res + k_force)
+        out = {"stiffness_resonance": k_res, "resonance_frequency": r["omega"] / (2 * math.pi),
+               "stiffness_force": k_force, "stiffness": mean, "agreement": abs(k_res - k_force) / mean,
+               "shuttle_mass": mass, "status": run.status,
+               "units": {"stiffness_resonance": "N/m", "stiffness_force": "N/m", "stiffness": "N/m",
+                         "resonance_frequency": "Hz", "shuttle_mass": "kg", "agreement": "fraction"}}
+        out["calibration_file"] = str(write_calibration(run, "shuttle", {"stiffness": mean,
+                                                                       "stiffness_resonance": k_res,
+                                                                       "stiffness_force": k_force}))
+        return out
+
+    @staticmethod
+    def summary(r):
+        return (f"shuttle stiffness: {r['stiffness_resonance']:.4g} N/m by resonance ({r['resonance_frequency']:.4g} Hz), "
+                f"{r['stiffness_force']:.4g} N/m by a known force; they agree within {100 * r['agreement']:.2f} %"
+                f"\ncalibration file: {r['calibration_file']}")
+
+
+class CalibrateCamera:
+    NAME = "calibrate-camera"
+    BENCH = "camera"
+    STREAMS: dict = {}
+    SETTINGS = {
+        "gauge": Setting(1e-3, "m", help="thickness of the slip gauge"),
+        "frames": Setting(5, kind=int, help="frames of the gauge to average"),
+        "width": Setting(1024, kind=int, help="frame width of the camera (for the run file)"),
+        "height": Setting(768, kind=int, help="frame height of the camera"),
+    }
+
+    def __init__(self, settings):
+        self.s = settings
+        if settings["frames"] < 1:
+            raise ConfigError("setting frames must be at least 1")
+
+    def streams(self):
+        return {}
+
+    def images(self, bench_config) -> dict:
+        return {"camera": (self.s["height"], self.s["width"])}
+
+    def run(self, ctx) -> None:
+        cam = ctx.role("camera")
+        ctx.prompt(f"place the {self.s['gauge'] * 1e3:g} mm slip gauge in the field of view", action="show_gauge")
+        for i in range(self.s["frames"]):
+            frame = cam.grab()
+            if frame.image.shape != (self.s["height"], self.s["width"]):
+                raise ConfigError(f"the camera gives {frame.image.shape[1]}x{frame.image.shape[0]} frames; "
+                                  f"set width and height")
+            ctx.record_frame("camera", frame)
+            ctx.checkpoint()
+        ctx.prompt("take the slip gauge away", action="wet")
+
+    @staticmethod
+    def analyze(run) -> dict:
+        from capillab.analysis.image.measure import calibrate_gauge
+        from capillab.analysis.runfile import read_frames
+
+        settings = run.meta("settings", {}) or {}
+        gauge = float(settings.get("gauge", 1e-3))
+        frames, times, _ = read_frames(run.path, "camera")
+        if len(frames) == 0:
+            raise ValueError(f"{run.path}: no frames recorded")
+        each = [calibrate_gauge(f, gauge)["pixel_size"] for f in frames]
+        mean = calibrate_gauge(frames.mean(axis=0), gauge)
+        out = {"pixel_size": mean["pixel_size"], "pixel_size_std": float(np.std(each, ddof=1)) if len(each) > 1
+               else mean["pixel_size_std"], "frames": len(frames), "gauge": gauge, "tilt": mean["tilt"],
+               "status": run.status, "units": {"pixel_size": "m/px", "pixel_size_std": "m/px", "gauge": "m",
+                                                "tilt": "deg"}}
+        out["calibration_file"] = str(write_calibration(run, "camera", {"pixel_size": out["pixel_size"],
+                                                                       "pixel_size_std": out["pixel_size_std"]}))
+        return out
+
+    @staticmethod
+    def summary(r):
+        return (f"pixel size {r['pixel_size']:.6g} +- {r['pixel_size_std']:.2g} m/px from {r['frames']} frames of the "
+                f"{r['gauge'] * 1e3:g} mm gauge\ncalibration file: {r['calibration_file']}")

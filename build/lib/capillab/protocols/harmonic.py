@@ -1,0 +1,120 @@
+"""Harmonic response of a pinned bridge (seed 5.2.2, 4.3.4, appendix E): the top pad on a
+piezo driven sinusoidally, its displacement read by the LK-G (analog output) and the force
+on the bottom pad by the FT-S270, both on one buffered input so they share a time base. A
+log-spaced frequency sweep; every drive is checked against the piezo's limits before the
+first output; per frequency a few settling cycles, then a record long enough for the fit.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from capillab.analysis import harmonic
+from capillab.daq.errors import ConfigError, RunFailed
+from capillab.daq.settings import Setting
+from capillab.drivers.errors import LimitError
+
+
+def parse_frequencies(text: str) -> list[float]:
+    s = str(text)
+    try:
+        if ":" in s:
+            a, b, n = s.split(":")
+            return list(np.logspace(math.log10(float(a)), math.log10(float(b)), int(n)))
+        return [float(x) for x in s.split(",")]
+    except ValueError:
+        raise ConfigError(f"setting frequencies: give start:stop:count (log) or a comma list, got {s!r}") from None
+
+
+class Harmonic:
+    NAME = "harmonic"
+    BENCH = "harmonic"
+    SETTINGS = {
+        "frequencies": Setting("1:1000:7", kind=str, help="start:stop:count (log-spaced, Hz) or f1,f2,..."),
+        "stroke": Setting(1e-6, "m", help="peak-to-peak stroke of the top pad"),
+        "mean_stroke": Setting(-1.0, "m", help="centre of the drive on the stack (negative: the "
+                                              "middle of the stack's stroke, where the gap was set)"),
+        "cycles": Setting(10, kind=int, help="least number of recorded cycles per frequency"),
+        "min_duration": Setting(0.5, "s", help="least record length per frequency"),
+        "settle_cycles": Setting(3, kind=int, help="cycles left to settle before recording"),
+        "samples_per_period": Setting(50, kind=int, help="sampling rate = this x frequency (2 kS/s to 100 kS/s)"),
+    }
+    STREAMS = {"displacement": "m", "force": "N"}
+
+    def __init__(self, settings: dict):
+        self.s = settings
+        self.freqs = parse_frequencies(settings["frequencies"])
+        if not self.freqs or min(self.freqs) <= 0:
+            raise ConfigError("setting frequencies: frequencies must be positive")
+        if settings["stroke"] <= 0:
+            raise ConfigError("setting stroke must be positive")
+
+    def streams(self) -> dict:
+        return dict(self.STREAMS)
+
+    def run(self, ctx) -> None:
+        piezo = ctx.role("piezo")
+        daq = ctx.role("daq")
+        disp = ctx.role("displacement")
+        force = ctx.role("force")
+        self.centre = self.s["mean_stroke"] if self.s["mean_stroke"] >= 0 else piezo.stack.max_stroke / 2
+        try:
+            plans = [piezo.plan_sine(f, self.s["stroke"], self.centre) for f in self.freqs]
+        except LimitError as exc:
+            raise RunFailed(f"the sweep is refused before any output: {exc}") from None
+        ctx.event("step", detail=f"{len(self.freqs)} frequencies {self.freqs[0]:g}-{self.freqs[-1]:g} Hz, "
+                                 f"stroke {self.s['stroke'] * 1e6:g} um; max f_max {min(p['f_max'] for p in plans):.4g} Hz")
+        if hasattr(force, "tare"):
+            force.tare()
+        for i, f in enumerate(self.freqs):
+            ctx.progress(i, len(self.freqs), "frequencies")
+            piezo.sine(f, self.s["stroke"], self.centre)
+            ctx.sleep(self.s["settle_cycles"] / f)
+            rate = min(max(self.s["samples_per_period"] * f, 2000.0), 100e3)
+            duration = max(self.s["cycles"] / f, self.s["min_duration"])
+            n_total = int(round(rate * duration))
+            block = max(1, min(n_total, int(rate / 10)))
+            daq.start(rate, block)
+            ctx.event("frequency", i, f"{f:.6g} Hz at {rate:g} S/s")
+            got = 0
+            try:
+                while got < n_total:
+                    b = daq.read_block()
+                    n = min(b.n, n_total - got)
+                    t = ctx.run_time(b.t0) + np.arange(n) / b.rate
+                    x = disp.to_displacement(b.data[disp.channel, :n])
+                    F = force.to_force(b.data[force.channel, :n])
+                    if hasattr(force, "guard"):
+                        force.guard(F)
+                    ctx.record_block("displacement", t, x)
+                    ctx.record_block("force", t, F)
+                    got += n
+                    ctx.checkpoint()
+            finally:
+                daq.stop()
+            ctx.event("frequency-end", i)
+        piezo.stop()
+        ctx.progress(len(self.freqs), len(self.freqs), "frequencies")
+
+    def hold(self, ctx):
+        ctx.role("piezo").stop()
+
+    @staticmethod
+    def analyze(run) -> dict:
+        return harmonic.analyze_run(run)
+
+    @staticmethod
+    def summary(r: dict) -> str:
+        lines = [f"{'f (Hz)':>10} {'|H| (N/m)':>12} {'phase (deg)':>12} {'regime':>7}"]
+        for f, g, p, reg in zip(r["frequencies"], r["gain"], r["phase"], r["regimes"]):
+            lines.append(f"{f:>10.4g} {g:>12.4g} {p:>12.2f} {reg:>7}")
+        lines.append(f"k = {r['stiffness']:.4g} +- {r['stiffness_std']:.2g} N/m, b = {r['damping']:.4g} +- "
+                     f"{r['damping_std']:.2g} N s/m, m = {r['mass']:.4g} +- {r['mass_std']:.2g} kg")
+        if "model_stiffness" in r:
+            lines.append(f"model: k = {r['model_stiffness']:.4g} N/m, b = {r['model_damping']:.4g} N s/m, "
+                         f"m = {r['model_mass']:.4g} kg")
+        return "\n".join(lines)
+
+
+PROTOCOL = Harmonic

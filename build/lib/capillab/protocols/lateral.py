@@ -1,0 +1,141 @@
+"""Lateral-shuttle experiments (seed 5.3): the bottom pad shifted by e under a shuttle on two
+beams; the shuttle displacement x and the shift e read by LC-2440 lasers on one buffered
+input.
+
+- ``lateral-static``: steps of e; at each, settle then record; F = k_sh x against the
+  shift e - x, whose slope is the meniscus's lateral stiffness (4.61).
+- ``lateral-dynamic``: displace and release the shuttle (an operator step), record the
+  ring-down x(t), three repeats fitted three times each (5.3.1).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from capillab.analysis import lateral_fit
+from capillab.daq.errors import ConfigError
+from capillab.daq.settings import Setting
+from capillab.daq.units import parse_range
+
+
+def record(ctx, daq, sensors: dict, rate: float, duration: float) -> None:
+    """Acquire ``duration`` s at ``rate`` from ``daq`` and record each sensor's stream."""
+    total = int(round(rate * duration))
+    block = max(1, int(rate / 10))
+    daq.start(rate, block)
+    got = 0
+    try:
+        while got < total:
+            b = daq.read_block()
+            n = min(b.n, total - got)
+            t = ctx.run_time(b.t0) + np.arange(n) / b.rate
+            for stream, sensor in sensors.items():
+                ctx.record_block(stream, t, sensor.to_displacement(b.data[sensor.channel, :n]))
+            got += n
+            ctx.checkpoint()
+    finally:
+        daq.stop()
+
+
+class _Lateral:
+    BENCH = "lateral"
+    STREAMS = {"x": "m", "e": "m"}
+    COMMON = {
+        "origin": Setting(None, "m", help="stage position of zero shift"),
+        "rate": Setting(1000.0, "Hz", help="sampling rate of the lasers"),
+        "shuttle_stiffness": Setting(0.0, "N/m", help="k_sh from calibrate-shuttle (0: the bench's [sample] value)"),
+    }
+
+    def __init__(self, settings: dict):
+        self.s = settings
+
+    def streams(self) -> dict:
+        return dict(self.STREAMS)
+
+    def _prepare(self, ctx):
+        stage = ctx.role("stage")
+        if hasattr(stage, "servo"):
+            stage.servo(True)
+            if not stage.referenced():
+                ctx.event("step", detail="referencing the shift stage")
+                stage.reference()
+        stage.set_velocity(0.2e-3)
+        stage.move_to(self.s["origin"])
+        stage.wait_on_target()
+        return stage, ctx.role("daq"), {"x": ctx.role("shuttle"), "e": ctx.role("shift")}
+
+
+class LateralStatic(_Lateral):
+    NAME = "lateral-static"
+    SETTINGS = {**_Lateral.COMMON,
+                "shifts": Setting("0um:60um:7", kind=str, help="pad shifts e, start:stop:count or one value"),
+                "settle": Setting(2.0, "s", help="wait after each step"),
+                "record_time": Setting(0.5, "s", help="record per step")}
+
+    def __init__(self, settings: dict):
+        super().__init__(settings)
+        self.shifts = parse_range(settings["shifts"], "m", "setting shifts")
+        if len(self.shifts) < 3:
+            raise ConfigError("setting shifts: at least three shifts are needed for a slope")
+
+    def run(self, ctx) -> None:
+        stage, daq, sensors = self._prepare(ctx)
+        for i, e in enumerate(self.shifts):
+            ctx.progress(i, len(self.shifts), "shifts")
+            stage.move_to(self.s["origin"] + e)
+            stage.wait_on_target()
+            ctx.sleep(self.s["settle"])
+            ctx.event("record", i, f"shift {e:.6g} m")
+            record(ctx, daq, sensors, self.s["rate"], self.s["record_time"])
+            ctx.event("record-end", i)
+        ctx.progress(len(self.shifts), len(self.shifts), "shifts")
+        stage.move_to(self.s["origin"])
+
+    def hold(self, ctx):
+        ctx.role("stage").halt()
+
+    @staticmethod
+    def analyze(run) -> dict:
+        return lateral_fit.analyze_static(run)
+
+    @staticmethod
+    def summary(r: dict) -> str:
+        text = (f"lateral stiffness {r['lateral_stiffness']:.4g} +- {r['lateral_stiffness_std']:.2g} N/m "
+                f"(R^2 {r['r2']:.5f}, k_sh {r['shuttle_stiffness']:.4g} N/m)")
+        if "model_lateral_stiffness" in r:
+            text += (f"\nmodel: pi R gamma / h = {r['model_lateral_stiffness']:.4g} N/m; full integral (4.58) "
+                     f"over the same shifts {r['model_lateral_stiffness_integral']:.4g} N/m")
+        return text
+
+
+class LateralDynamic(_Lateral):
+    NAME = "lateral-dynamic"
+    SETTINGS = {**_Lateral.COMMON,
+                "displacement": Setting(200e-6, "m", help="how far the shuttle is pushed before release"),
+                "repeats": Setting(3, kind=int, help="releases"),
+                "record_time": Setting(3.0, "s", help="record per release"),
+                "fit_skips": Setting("0.02,0.05,0.1", kind=str, help="fractions skipped before each of the fits"),
+                "lateral_stiffness": Setting(0.0, "N/m", help="k_c from lateral-static (0: the model's pi R gamma / h)")}
+
+    def run(self, ctx) -> None:
+        stage, daq, sensors = self._prepare(ctx)
+        for i in range(self.s["repeats"]):
+            ctx.progress(i, self.s["repeats"], "releases")
+            ctx.prompt(f"push the shuttle by {self.s['displacement'] * 1e6:g} um, hold it still, then release it",
+                       action="release", displacement=self.s["displacement"])
+            ctx.event("release", i)
+            record(ctx, daq, sensors, self.s["rate"], self.s["record_time"])
+            ctx.event("repeat-end", i)
+        ctx.progress(self.s["repeats"], self.s["repeats"], "releases")
+
+    @staticmethod
+    def analyze(run) -> dict:
+        return lateral_fit.analyze_dynamic(run)
+
+    @staticmethod
+    def summary(r: dict) -> str:
+        text = (f"tau_c = {r['tau_c']:.4g} +- {r['tau_c_std']:.2g} s over {r['fits']} fits "
+                f"(SNR {r['snr']:.3g}, {r['fitted_form']})")
+        if "tau_d" in r:
+            text += (f"\ntau = {r['tau']:.4g} s, tau_d = {r['tau_d']:.4g}; alpha = {r['alpha']:.4g}, "
+                     f"m~ = {r['mass_ratio']:.4g}: model tau_d = {r['model_tau_d']:.4g} ({r['regime']})")
+        return text

@@ -1,0 +1,68 @@
+"""The simulated side camera: renders the world's view as a back-lit image (analysis.image
+.synth: exact Young-Laplace meniscus, solids, lens core, blur, uneven light) once per
+scene, then adds fresh sensor noise to every frame, so it streams 1024 x 768 frames well
+above 30 frames/s; each frame carries the true gap, volume and contact angles. Operator
+actions switch the view: ``show_gauge`` (the 1 mm slip gauge), ``dry`` and ``wet``."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from capillab.analysis.image import synth
+
+
+class _Frame:
+    """Same fields as drivers.camera.Frame (a simulator may not import drivers)."""
+
+    def __init__(self, image, timestamp, pixel_size, index, meta):
+        self.image, self.timestamp, self.pixel_size, self.index, self.meta = image, timestamp, pixel_size, index, meta
+
+
+class SimulatedCamera:
+    def __init__(self, scene: synth.Scene | None = None, pixel_size: float = 2e-6, gauge: float = 1e-3,
+                 name: str = "camera", seed: int = 41):
+        self.name = name
+        self.scene = scene or synth.Scene()
+        self.true_pixel_size = pixel_size
+        self.pixel_size = None                 # unknown until calibrated
+        self.gauge = gauge
+        self.rng = np.random.default_rng(seed)
+        self._cache: dict[str, tuple[np.ndarray, dict]] = {}
+        self.view = "wet"
+        self._n = 0
+
+    def _clean(self, view: str):
+        if view not in self._cache:
+            quiet = synth.Scene(**{**self.scene.__dict__, "noise": 0.0})
+            if view == "gauge":
+                img, truth = synth.render_gauge(quiet.width, quiet.height, self.gauge / self.true_pixel_size,
+                                                tilt=0.5, blur=quiet.blur, noise=0.0)
+                truth = {"gauge_thickness_px": truth["thickness"], "pixel_size": self.true_pixel_size}
+            else:
+                img, truth = synth.render(quiet, wet=view == "wet")
+                k = self.true_pixel_size
+                truth = {"gap": truth["gap"] * k, "pixel_size": k, **(
+                    {"volume": truth["volume"] * k ** 3, "contact_angle_top": truth["theta_top"],
+                     "contact_angle_bottom": truth["theta_bottom"]} if view == "wet" else {})}
+            self._cache[view] = (img, truth)
+        return self._cache[view]
+
+    def grab(self):
+        img, truth = self._clean(self.view)
+        sigma = self.scene.noise * (self.scene.background - self.scene.dark)
+        noisy = img + (self.rng.standard_normal(img.shape, dtype=np.float32) * np.float32(sigma))
+        self._n += 1
+        return _Frame(noisy, time.monotonic(), self.pixel_size, self._n - 1, {"view": self.view, "truth": truth})
+
+    def set_view(self, view: str) -> None:
+        if view not in ("wet", "dry", "gauge"):
+            raise ValueError(f"unknown camera view {view!r}")
+        self.view = view
+
+    def identity(self) -> dict:
+        return {"instrument": self.name, "kind": "simulated back-lit side camera",
+                "width": self.scene.width, "height": self.scene.height, "pixel_size": self.pixel_size}
+
+    def close(self) -> None:
+        pass

@@ -1,0 +1,92 @@
+"""A simulated buffered analog-input card (the in-process stand-in for an NI-DAQmx device).
+
+Blocks arrive in real time at the set rate: ``read_block`` waits until the block's last
+sample has been "converted", then returns it with the first sample's time on the
+time.monotonic clock. Each channel is a function of time (vectorised): a signal generator or
+a world quantity seen through a sensor's transfer (gain, offset, noise, bandwidth).
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+
+class SimulatedVoltageInput:
+    def __init__(self, channels: dict, name: str = "sim-ai", seed: int = 3):
+        """``channels``: name -> f(times array) -> volts array."""
+        self.name = name
+        self.channels = tuple(channels)
+        self._funcs = list(channels.values())
+        self.rate = None
+        self._block = 0
+        self._t_start = 0.0
+        self._count = 0
+        self.rng = np.random.default_rng(seed)
+
+    def read(self) -> np.ndarray:
+        t = np.array([time.monotonic()])
+        return np.array([f(t)[0] for f in self._funcs])
+
+    def start(self, rate: float, block_size: int) -> None:
+        if not (0 < rate <= 1e6):
+            raise ValueError(f"{self.name}: rate must lie in (0, 1 MS/s], got {rate}")
+        self.rate, self._block, self._count = float(rate), int(block_size), 0
+        self._t_start = time.monotonic()
+
+    def read_block(self, timeout: float = 5.0) -> "object":
+        if self.rate is None:
+            raise RuntimeError(f"{self.name}: read_block before start")
+        t0 = self._t_start + self._count / self.rate
+        ready = t0 + self._block / self.rate
+        wait = ready - time.monotonic()
+        if wait > timeout:
+            raise TimeoutError(f"{self.name}: next block not ready within {timeout} s")
+        if wait > 0:
+            time.sleep(wait)
+        t = t0 + np.arange(self._block) / self.rate
+        data = np.vstack([f(t) for f in self._funcs])
+        self._count += self._block
+        return _Block(t0, self.rate, data, self.channels)
+
+    def stop(self) -> None:
+        self.rate = None
+
+    def identity(self) -> dict:
+        return {"instrument": self.name, "kind": "simulated buffered AI", "channels": list(self.channels)}
+
+    def close(self) -> None:
+        self.stop()
+
+
+class _Block:
+    """Same fields as drivers.voltage_input.Block (the simulator may not import drivers)."""
+
+    def __init__(self, t0, rate, data, channels):
+        self.t0, self.rate, self.data, self.channels = t0, rate, data, channels
+
+    @property
+    def n(self) -> int:
+        return self.data.shape[1]
+
+    def times(self) -> np.ndarray:
+        return self.t0 + np.arange(self.n) / self.rate
+
+
+def sine_channel(frequency: float, amplitude: float, noise: float, rng) -> callable:
+    return lambda t: amplitude * np.sin(2 * math.pi * frequency * t) + rng.normal(0.0, noise, len(t))
+
+
+def force_sensor_channel(world_force, sensitivity: float, zero: float, rate_hint: float, rng,
+                         noise_30hz: float = 0.4e-6, noise_1khz: float = 2e-6):
+    """FT-S270 voltage for the world's force: zero + sensitivity * F + noise. The noise grows
+    with the bandwidth as the datasheet states it: 0.4 uN rms at 30 Hz, 2 uN at 1 kHz, i.e.
+    sigma(B) = 0.4 uN (B / 30 Hz)^0.459 (a power law through both points), B = rate / 2."""
+    exponent = math.log(noise_1khz / noise_30hz) / math.log(1000.0 / 30.0)
+
+    def channel(t):
+        bandwidth = min(rate_hint() / 2.0, 6400.0)
+        sigma = noise_30hz * (bandwidth / 30.0) ** exponent
+        return zero + sensitivity * (world_force(t) + rng.normal(0.0, sigma, len(t)))
+    return channel

@@ -1,0 +1,154 @@
+"""The physical world of the lateral-shuttle bench (seed 5.3, 4.3.5-4.3.6).
+
+A shuttle (mass m, on two beams of stiffness k_sh) carries the top pad; the bottom pad rides
+on a stage that shifts it by e. The meniscus between the pads pulls the shuttle back with
+the full lateral law (4.58) and shears the liquid, whose Couette flow (4.49) the world
+integrates by finite differences in y (N nodes; the analysis uses Chebyshev polynomials),
+advanced in time with the exact propagator of the linear system (matrix exponential over
+a fixed step, input held over the step) plus the meniscus's nonlinear remainder.
+Its truth: k_c = pi R gamma / h (4.61) and tau_c = -1 / Re(slowest eigenvalue) of its own
+finite-difference system. Without liquid, the shuttle rings with a small structural damping.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from capillab.analysis import lateral, liquids
+
+from .kinematics import Axis
+
+
+@dataclass
+class LateralWorldConfig:
+    pad_radius: float = 4.7e-3
+    gap: float = 0.5e-3
+    liquid: str | None = "R47V500"      # None: no meniscus (shuttle calibration)
+    shuttle_mass: float = 14.8e-3
+    shuttle_stiffness: float = 1.0
+    structural_damping_time: float = 60.0     # s, the bare shuttle's ring-down
+    nodes: int = 40
+    dt: float = 2e-4
+    stage_origin: float = 10e-3
+    seed: int = 31
+
+
+class LateralWorld:
+    def __init__(self, cfg: LateralWorldConfig | None = None, clock=time.monotonic):
+        self.cfg = cfg = cfg or LateralWorldConfig()
+        self.clock = clock
+        self.t0 = clock()
+        self.t = 0.0
+        self.lock = threading.RLock()
+        self.stage = Axis(cfg.stage_origin, 0.5e-3, 5e-3, 0.0, 25e-3, referenced=False)
+        self.extra_force = 0.0
+        self.liq = liquids.liquid(cfg.liquid) if cfg.liquid else None
+        n = cfg.nodes if self.liq else 1          # no liquid: no flow to resolve
+        m, ksh = cfg.shuttle_mass, cfg.shuttle_stiffness
+        if self.liq:
+            R, h, g = cfg.pad_radius, cfg.gap, self.liq.surface_tension
+            self.kc = math.pi * R * g / h
+            nu, mu, S = self.liq.viscosity / self.liq.density, self.liq.viscosity, math.pi * R * R
+        else:
+            self.kc, nu, mu, S = 0.0, 0.0, 0.0, 0.0
+        dy = cfg.gap / n
+        k_tot = ksh + self.kc
+        c_struct = 2 * m / cfg.structural_damping_time
+        size = (n - 1) + 2
+        A = np.zeros((size, size))
+        ix, iv = n - 1, n
+        for i in range(n - 1):
+            A[i, i] = -2 * nu / dy ** 2
+            if i > 0:
+                A[i, i - 1] = nu / dy ** 2
+            if i < n - 2:
+                A[i, i + 1] = nu / dy ** 2
+        if n - 1 > 0:
+            A[n - 2, iv] += nu / dy ** 2          # u(h) = v
+        A[ix, iv] = 1.0
+        A[iv, ix] = -k_tot / m
+        shear = mu * S / (2 * dy) / m            # one-sided second-order u_y(h)
+        A[iv, iv] = -3 * shear - c_struct / m
+        if n > 1:
+            A[iv, n - 2] += 4 * shear
+        if n > 2:
+            A[iv, n - 3] -= shear
+        self.A = A
+        # exact zero-order-hold propagator: expm([[A, I], [0, 0]] dt) = [[E, Phi], [0, I]]
+        big = np.zeros((2 * size, 2 * size))
+        big[:size, :size] = A * cfg.dt
+        big[:size, size:] = np.eye(size) * cfg.dt
+        full = expm(big)
+        self.E, self.Phi = full[:size, :size], full[:size, size:]
+        lam = np.linalg.eigvals(A)
+        slow = lam[np.argmax(lam.real)]
+        self.X = np.zeros(size)
+        self.ix, self.iv = ix, iv
+        self.history_t = [0.0]
+        self.history_x = [0.0]
+        self.history_e = [0.0]
+        tau = math.sqrt(m / k_tot)
+        self.truth = {"lateral_stiffness": self.kc, "tau_c": -1.0 / slow.real, "tau": tau,
+                      "tau_d": -1.0 / slow.real / tau, "shuttle_stiffness": ksh, "shuttle_mass": m,
+                      "regime": "underdamped" if abs(slow.imag) > 1e-9 else "overdamped"}
+
+    # --- time ----------------------------------------------------------------------------
+    def now(self) -> float:
+        return self.clock() - self.t0
+
+    def shift(self, t: float) -> float:
+        return self.stage.position(t) - self.cfg.stage_origin
+
+    def _remainder(self, x: float, e: float) -> float:
+        """Meniscus force beyond its linear part: F(4.58)(s) + k_c s, s = x - e."""
+        if not self.liq:
+            return 0.0
+        s = x - e
+        f = float(lateral.circular_lateral_force(self.cfg.pad_radius, self.cfg.gap, self.liq.surface_tension, s))
+        return f + self.kc * s
+
+    def advance(self) -> None:
+        self.advance_to(self.now())
+
+    def advance_to(self, target: float) -> None:
+        with self.lock:
+            dt, m = self.cfg.dt, self.cfg.shuttle_mass
+            b = np.zeros_like(self.X)
+            while self.t + dt <= target:
+                e = self.shift(self.t + dt / 2)
+                x = self.X[self.ix]
+                b[self.iv] = (self.kc * e + self._remainder(x, e) + self.extra_force) / m
+                self.X = self.E @ self.X + self.Phi @ b
+                self.t += dt
+                self.history_t.append(self.t)
+                self.history_x.append(self.X[self.ix])
+                self.history_e.append(e)
+            if len(self.history_t) > 600000:
+                for hist in (self.history_t, self.history_x, self.history_e):
+                    del hist[:300000]
+
+    def sample(self, times_mono: np.ndarray, what: str) -> np.ndarray:
+        t = np.asarray(times_mono) - self.t0
+        self.advance_to(float(np.max(t)) + self.cfg.dt)
+        with self.lock:
+            hist = self.history_x if what == "x" else self.history_e
+            return np.interp(t, self.history_t, hist)
+
+    # --- operator actions ------------------------------------------------------------------
+    def release(self, displacement: float) -> None:
+        """The operator holds the shuttle at ``displacement`` (liquid at rest), then lets go."""
+        with self.lock:
+            self.advance()
+            self.X[:] = 0.0
+            self.X[self.ix] = displacement
+
+    def apply_force(self, force: float) -> None:
+        """A known horizontal force on the shuttle (a proof mass over a pulley); 0 removes it."""
+        with self.lock:
+            self.advance()
+            self.extra_force = force
