@@ -1,5 +1,0 @@
-"""The simulated bench: one physical World with a clock, and simulated instruments that
-speak the real wire protocols over real transports (ptys, TCP on 127.0.0.1).
-
-May import analysis (the physics); never drivers, daq or protocols.
-"""
