@@ -38,8 +38,6 @@ LKG5000_ERRORS = {  # (assumed)
     "88": "timeout error", "99": "other error",
 }
 
-#: Which commands need communication mode (Q0): settings writes and reads.
-NEEDS_SETTINGS_MODE = ("SW", "SR", "VR")
 #: Averaging codes of ``SW,OC,out,0,n`` -> number of samples averaged (assumed).
 AVERAGING = {0: 1, 1: 4, 2: 16, 3: 64, 4: 256, 5: 1024, 6: 4096}
 

@@ -5,7 +5,6 @@ transport (LK-G3000 on a pty, C-863 and E-709 on TCP) and returns the bench conf
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -219,7 +218,6 @@ class SimulatedBench:
 
     @classmethod
     def _stream(cls, world):
-        import time as _time
 
         from .daq_sim import SimulatedVoltageInput, force_sensor_channel, sine_channel
 

@@ -9,7 +9,6 @@ case-insensitive headers in short or long form, ';'-separated commands, a real e
 from __future__ import annotations
 
 import math
-import re
 import time
 
 import numpy as np

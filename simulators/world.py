@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -45,7 +45,6 @@ class PullOffWorldConfig:
     fine_start: float = 0.0
     dt: float = 1e-4
     seed: int = 12345
-    extra: dict = field(default_factory=dict)
 
 
 @lru_cache(maxsize=8)

@@ -10,7 +10,7 @@ import h5py
 import numpy as np
 import pytest
 
-from capillab.daq.taps import RingBuffer, Taps
+from capillab.daq.taps import RingBuffer
 
 
 def cli(*args, timeout=240):

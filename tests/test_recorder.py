@@ -1,5 +1,4 @@
 """Run files: SWMR writing, a killed writer leaves a readable file, names never collide."""
-import os
 import signal
 import subprocess
 import sys

@@ -40,7 +40,6 @@ def test_lkg_driver_reads_the_world_in_metres(bench):
 
 
 def test_lkg_storage_download_recovers_the_world_history(bench):
-    w = bench.world
     lkg = KeyenceLKG(open_transport(bench.config["instruments"]["beam_sensor"]["url"], "lkg"))
     try:
         lkg.set_sampling_period(1e-3)

@@ -1,5 +1,4 @@
 """The simulated LK-G3000/LK-G5000 over its pty, spoken to with raw bytes."""
-import os
 import time
 
 import numpy as np

@@ -1,6 +1,5 @@
 """The simulated C-863 and E-709 as a GCS client that is not capillab's driver sees them:
 raw sockets, bytes from the GCS 2.0 reference."""
-import re
 import socket
 import subprocess
 import sys

@@ -331,7 +331,6 @@ def measure(img: np.ndarray, reference: np.ndarray | None = None, mode: str = "b
     uL, uR, vv = P[:, 0], P[:, 1], P[:, 2]
     if np.any(uL < 3) or np.any(uR > W - 4):
         flags.append("profile touches the frame")
-    c, s = 1.0, 0.0
     norm = math.sqrt(1 + bb * bb)
 
     def n_of(u, v):                      # height above the bottom face (perpendicular)
@@ -344,7 +343,7 @@ def measure(img: np.ndarray, reference: np.ndarray | None = None, mode: str = "b
     sL, sR = s_of(uL, vv), s_of(uR, vv)
     s_axis = float(np.median(0.5 * (sL + sR)))
     rL, rR = s_axis - sL, sR - s_axis
-    u_axis = s_axis * c
+    u_axis = s_axis
     if faces.top is not None:
         at, bt, st = faces.top
         # the top face's height above the bottom face at the axis
