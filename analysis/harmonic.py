@@ -48,8 +48,17 @@ def fit_kbm(freqs, H, H_std) -> dict:
             "reduced_chi2": chi2}
 
 
+def sensor_response(frequency: float, resonance: float, damping_ratio: float) -> complex:
+    """A second-order force sensor's response 1 / (1 - r^2 + 2 i zeta r), r = f / f_res."""
+    r = frequency / resonance
+    return 1.0 / complex(1.0 - r * r, 2.0 * damping_ratio * r)
+
+
 def analyze_run(run: Run) -> dict:
     s = run.streams
+    sensor = (run.meta("instruments", {}) or {}).get("force", {}) or {}
+    resonance = sensor.get("resonance")
+    zeta = float(sensor.get("damping_ratio", 0.0) or 0.0)
     for name in ("displacement", "force"):
         if name not in s or len(s[name].time) == 0:
             raise ValueError(f"{run.path}: stream {name!r} is missing or empty")
@@ -68,6 +77,8 @@ def analyze_run(run: Run) -> dict:
         fx = fit_sine(tx[mx] - t0, x[mx], freq)
         ff = fit_sine(tf[mf] - t0, f[mf], freq)
         h = ff["amplitude"] / fx["amplitude"]
+        if resonance:              # undo the force sensor's own dynamics
+            h = h / sensor_response(freq, float(resonance), zeta)
         rel = math.hypot(ff["std"] / abs(ff["amplitude"]), fx["std"] / abs(fx["amplitude"]))
         freqs.append(freq)
         H.append(h)
@@ -89,6 +100,8 @@ def analyze_run(run: Run) -> dict:
         result.update({"model_stiffness": kv["stiffness"], "model_damping": kv["damping"],
                        "model_mass": kv["mass"]})
     result["status"] = run.status
+    result["sensor_correction"] = (f"divided by the force sensor's response (resonance {resonance:g} Hz, "
+                                   f"damping ratio {zeta:g})" if resonance else "none")
     result["units"] = {"stiffness": "N/m", "damping": "N s/m", "mass": "kg", "frequencies": "Hz",
                        "gain": "N/m", "gain_std": "N/m", "phase": "deg", "model_stiffness": "N/m",
                        "model_damping": "N s/m", "model_mass": "kg"}

@@ -23,6 +23,7 @@ class FemtoToolsFTS270:
     RANGE = 2e-3
     NOISE = {30.0: 0.4e-6, 1000.0: 2e-6}   # N rms at the bandwidth (datasheet)
     RESONANCE = 6400.0
+    DAMPING_RATIO = 0.05                    # of the sensing element (assumed)
 
     def __init__(self, ai, channel: int = 0, sensitivity: float = 2.5e3, zero: float = 2.5,
                  sign: float = 1.0, name: str = "ft-s270", warn_fraction: float = 0.8,
@@ -57,6 +58,12 @@ class FemtoToolsFTS270:
         self.guard(f)
         return f
 
+    def response(self, frequency):
+        """The sensor's own complex response at ``frequency`` (Hz): 1 / (1 - r^2 + 2 i zeta r),
+        r = f / f_res; divide a measured force amplitude by it."""
+        r = np.asarray(frequency, dtype=float) / self.RESONANCE
+        return 1.0 / (1.0 - r * r + 2j * self.DAMPING_RATIO * r)
+
     def tare(self, samples: int = 20) -> float:
         self.zero = float(np.mean([self.ai.read()[self.channel] for _ in range(samples)]))
         return self.zero
@@ -64,7 +71,8 @@ class FemtoToolsFTS270:
     def identity(self) -> dict:
         return {"instrument": self.name, "model": "FemtoTools FT-S270", "range": self.RANGE,
                 "sensitivity": self.sensitivity, "zero": self.zero, "noise_rms": self.NOISE,
-                "resonance": self.RESONANCE, "certificate": self.certificate,
+                "resonance": self.RESONANCE, "damping_ratio": self.DAMPING_RATIO,
+                "certificate": self.certificate,
                 "input": self.ai.identity()}
 
 

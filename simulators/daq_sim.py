@@ -79,14 +79,40 @@ def sine_channel(frequency: float, amplitude: float, noise: float, rng) -> calla
 
 
 def force_sensor_channel(world_force, sensitivity: float, zero: float, rate_hint: float, rng,
-                         noise_30hz: float = 0.4e-6, noise_1khz: float = 2e-6):
-    """FT-S270 voltage for the world's force: zero + sensitivity * F + noise. The noise grows
-    with the bandwidth as the datasheet states it: 0.4 uN rms at 30 Hz, 2 uN at 1 kHz, i.e.
-    sigma(B) = 0.4 uN (B / 30 Hz)^0.459 (a power law through both points), B = rate / 2."""
+                         noise_30hz: float = 0.4e-6, noise_1khz: float = 2e-6,
+                         resonance: float = 6400.0, damping_ratio: float = 0.05):
+    """FT-S270 voltage for the world's force: zero + sensitivity * (F through the sensor's
+    own dynamics) + noise. The sensing element is a second-order system (its resonance near
+    6.4 kHz; the damping ratio is assumed), integrated as a digital filter whose state runs
+    on from block to block (bilinear transform, prewarped at the resonance; reset when the
+    acquisition restarts at another rate). The noise grows with the bandwidth as the
+    datasheet states it: 0.4 uN rms at 30 Hz, 2 uN at 1 kHz, i.e. sigma(B) = 0.4 uN
+    (B / 30 Hz)^0.459 (a power law through both points), B = rate / 2."""
+    from scipy.signal import bilinear_zpk, lfilter, lfilter_zi, zpk2tf
+
     exponent = math.log(noise_1khz / noise_30hz) / math.log(1000.0 / 30.0)
+    state = {"rate": None, "zi": None, "b": None, "a": None, "t_last": None}
+
+    def design(rate):
+        w0 = 2 * math.pi * resonance
+        # prewarp so the digital resonance falls on the analog one
+        wp = 2 * rate * math.tan(w0 / (2 * rate)) if resonance < rate / 2 else w0
+        poles = np.roots([1.0, 2 * damping_ratio * wp, wp * wp])
+        z, p, k = bilinear_zpk([], poles, wp * wp, rate)
+        return zpk2tf(z, p, k)
 
     def channel(t):
-        bandwidth = min(rate_hint() / 2.0, 6400.0)
+        rate = rate_hint()
+        force = world_force(t)
+        restart = state["t_last"] is None or len(t) == 0 or abs(t[0] - state["t_last"] - 1.0 / rate) > 0.5 / rate
+        if rate != state["rate"] or restart:
+            state["b"], state["a"] = design(rate)
+            state["rate"] = rate
+            state["zi"] = lfilter_zi(state["b"], state["a"]) * (force[0] if len(force) else 0.0)
+        seen, state["zi"] = lfilter(state["b"], state["a"], force, zi=state["zi"])
+        if len(t):
+            state["t_last"] = t[-1]
+        bandwidth = min(rate / 2.0, resonance)
         sigma = noise_30hz * (bandwidth / 30.0) ** exponent
-        return zero + sensitivity * (world_force(t) + rng.normal(0.0, sigma, len(t)))
+        return zero + sensitivity * (seen + rng.normal(0.0, sigma, len(t)))
     return channel
