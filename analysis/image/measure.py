@@ -444,8 +444,10 @@ _PREPARED: dict = {}
 
 def _prepared(reference: np.ndarray, mode: str):
     """Faces, tilt and the rotated reference, computed once per reference image (a stream
-    of frames against one dry reference pays for it once)."""
-    key = (id(reference), reference.shape, mode, float(reference[::97, ::89].sum()))
+    of frames against one dry reference pays for it once); keyed by the image's content."""
+    import hashlib
+
+    key = (reference.shape, mode, hashlib.blake2b(np.ascontiguousarray(reference).tobytes(), digest_size=16).digest())
     if key not in _PREPARED:
         faces = find_faces(reference, mode)
         tilt = math.atan(faces.bottom[1] if faces.top is None else 0.5 * (faces.bottom[1] + faces.top[1]))
