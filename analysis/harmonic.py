@@ -54,6 +54,35 @@ def sensor_response(frequency: float, resonance: float, damping_ratio: float) ->
     return 1.0 / complex(1.0 - r * r, 2.0 * damping_ratio * r)
 
 
+def measure_frames(run: Run) -> dict:
+    """Gap, volume and contact angles from the run's camera frames (the first is the dry
+    reference), with their spread over the frames; empty when the run holds no frames."""
+    from .image.measure import measure
+    from .runfile import RunFileError, read_frames
+
+    try:
+        frames, _, attrs = read_frames(run.path, "camera")
+    except RunFileError:
+        return {}
+    if len(frames) < 2:
+        return {}
+    ids = run.meta("instruments", {}) or {}
+    size = (ids.get("camera", {}) or {}).get("pixel_size")
+    rows = [measure(f, frames[0], pixel_size=size) for f in frames[1:]]
+    good = [r for r in rows if r.get("valid")]
+    out = {"image_frames": len(rows), "image_valid_frames": len(good)}
+    if not good:
+        out["image_flags"] = sorted({f for r in rows for f in r.get("flags", [])})
+        return out
+    keys = ["gap", "volume"] + [f"contact_angle_{a}_{b}" for a in ("top", "bottom") for b in ("left", "right")]
+    for k in keys:
+        vals = np.array([r[k] for r in good])
+        out[f"image_{k}"] = float(vals.mean())
+        out[f"image_{k}_std"] = float(vals.std(ddof=1)) if len(vals) > 1 else float(good[0].get(k + "_std", 0.0))
+    out["image_units"] = good[0]["units"]
+    return out
+
+
 def analyze_run(run: Run) -> dict:
     s = run.streams
     sensor = (run.meta("instruments", {}) or {}).get("force", {}) or {}
@@ -99,6 +128,7 @@ def analyze_run(run: Run) -> dict:
         kv = axial_dynamics.kelvin_voigt(r, gap, vol, liq.surface_tension, liq.viscosity, liq.density)
         result.update({"model_stiffness": kv["stiffness"], "model_damping": kv["damping"],
                        "model_mass": kv["mass"]})
+    result.update(measure_frames(run))
     result["status"] = run.status
     result["sensor_correction"] = (f"divided by the force sensor's response (resonance {resonance:g} Hz, "
                                    f"damping ratio {zeta:g})" if resonance else "none")

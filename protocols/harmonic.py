@@ -53,6 +53,12 @@ class Harmonic:
     def streams(self) -> dict:
         return dict(self.STREAMS)
 
+    def images(self, bench_config) -> dict | None:
+        if "camera" not in (bench_config.get("roles") or {}):
+            return None
+        size = bench_config["instruments"][bench_config["roles"]["camera"]].get("frame_size", [768, 1024])
+        return {"camera": tuple(size)}
+
     def run(self, ctx) -> None:
         piezo = ctx.role("piezo")
         daq = ctx.role("daq")
@@ -67,6 +73,12 @@ class Harmonic:
                                  f"stroke {self.s['stroke'] * 1e6:g} um; max f_max {min(p['f_max'] for p in plans):.4g} Hz")
         if hasattr(force, "tare"):
             force.tare()
+        camera = ctx.role("camera", required=False)
+        if camera is not None:
+            ctx.prompt("dry pads: take the reference image before dispensing", action="dry")
+            ctx.record_frame("camera", camera.grab())
+            ctx.event("reference-frame")
+            ctx.prompt("dispense the liquid between the pads", action="wet")
         for i, f in enumerate(self.freqs):
             ctx.progress(i, len(self.freqs), "frequencies")
             piezo.sine(f, self.s["stroke"], self.centre)
@@ -75,6 +87,8 @@ class Harmonic:
             duration = max(self.s["cycles"] / f, self.s["min_duration"])
             n_total = int(round(rate * duration))
             block = max(1, min(n_total, int(rate / 10)))
+            if camera is not None:
+                ctx.record_frame("camera", camera.grab())
             daq.start(rate, block)
             ctx.event("frequency", i, f"{f:.6g} Hz at {rate:g} S/s")
             got = 0

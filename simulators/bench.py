@@ -213,7 +213,21 @@ class SimulatedBench:
             "sample": {"pad_radius": cfg.pad_radius, "gap": cfg.gap, "volume": world.volume,
                        "liquid": cfg.liquid},
         }
-        bench = cls(world, [server], config, {"daq": ai})
+        from capillab.analysis.image import synth
+
+        from .camera_sim import SimulatedCamera
+        from .harmonic_world import camera_profile
+
+        pixel = 2e-6
+        scene = synth.Scene(gap=cfg.gap / pixel, pad_half_width=cfg.pad_radius / pixel, blur=1.5, noise=0.01,
+                            profile=camera_profile(world, pixel))
+        camera = SimulatedCamera(scene, pixel_size=pixel)
+        camera.pixel_size = pixel                 # calibrated beforehand (calibrate-camera)
+        config["instruments"]["camera"] = {"driver": "simulated-camera", "pixel_size": pixel}
+        config["roles"]["camera"] = "camera"
+        world.camera = camera
+        bench = cls(world, [server], config, {"daq": ai, "camera": camera})
+        world.truth["camera_contact_angle"] = scene.profile[2]["theta_top"]
         return bench
 
     @classmethod

@@ -50,6 +50,17 @@ class HarmonicWorld:
         self.truth = {"stiffness": self.k, "damping": self.b, "mass": self.m, "gap": cfg.gap,
                       "volume": self.volume, "pad_radius": cfg.pad_radius}
 
+    camera = None
+
+    def dry(self):
+        """Before dispensing: the camera sees the dry pads (operator step)."""
+        if self.camera is not None:
+            self.camera.set_view("dry")
+
+    def wet(self):
+        if self.camera is not None:
+            self.camera.set_view("wet")
+
     def stroke(self, t):
         return self.cfg.stroke_per_volt * self.cfg.amp_gain * self.gen.voltage(t)
 
@@ -69,3 +80,18 @@ class HarmonicWorld:
         b = self.b * (self.cfg.gap / h0) ** 3
         m = self.m * (self.cfg.gap / h0) ** 2
         return static - rest + b * v + m * a
+
+
+def camera_profile(world: "HarmonicWorld", pixel_size: float):
+    """The pinned bridge at the rest gap as the camera sees it: (z, r) in px, and the truth
+    (gap, volume, and the apparent contact angles at the pad edges)."""
+    from scipy.interpolate import BarycentricInterpolator
+
+    cfg = world.cfg
+    sol = pinned.solve_bridge(cfg.pad_radius, cfg.gap, world.volume, world.liquid.surface_tension)
+    interp = BarycentricInterpolator(sol.z, sol.r)        # exact on the Chebyshev nodes
+    z = np.linspace(0.0, cfg.gap, 2000)
+    r = interp(z)
+    truth = {"gap": cfg.gap / pixel_size, "volume": world.volume / pixel_size ** 3,
+             "theta_top": math.degrees(sol.contact_angle_top), "theta_bottom": math.degrees(sol.contact_angle_bottom)}
+    return z / pixel_size, r / pixel_size, truth

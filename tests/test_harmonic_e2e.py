@@ -53,6 +53,12 @@ def test_harmonic_run_recovers_the_worlds_k_b_m(tmp_path):
     assert len(a["frequencies"]) == 7 and len(a["gain"]) == 7 and len(a["phase"]) == 7
     assert a["regimes"][0] == "k" and a["regimes"][-1] in ("b", "m")
     assert a["phase"][0] < 10 and a["phase"][-1] > 45      # from the k-regime to the b-regime
+    # the camera's frames of the bridge (dry reference first), measured by the image pipeline
+    assert a["image_valid_frames"] == a["image_frames"] == 7
+    assert a["image_gap"] == pytest.approx(truth["gap"], rel=0.005)
+    assert a["image_volume"] == pytest.approx(truth["volume"], rel=0.01)
+    for key in ("top_left", "top_right", "bottom_left", "bottom_right"):
+        assert a[f"image_contact_angle_{key}"] == pytest.approx(truth["camera_contact_angle"], abs=1.0)
 
 
 def test_sweep_beyond_the_amplifier_is_refused_before_output(tmp_path):

@@ -33,6 +33,8 @@ class Scene:
     lighting: float = 0.15          # peak-to-peak uneven lighting, fraction
     center: tuple[float, float] | None = None   # (u, v) of the gap centre
     seed: int = 0
+    pad_half_width: float | None = None          # finite pads (px) instead of full-width solids
+    profile: tuple | None = None                 # (z, r, truth) to draw instead of solving
 
 
 def _climb(r_b: float, theta_b: float, P: float, h: float, t_eval=None):
@@ -130,10 +132,13 @@ def render(scene: Scene, wet: bool = True, rng=None):
     h = scene.gap
     Z = Zc + h / 2
     c_solid = np.clip(0.5 + np.maximum(Z - h, -Z), 0.0, 1.0)
+    if scene.pad_half_width is not None:
+        c_solid = c_solid * np.clip(0.5 + scene.pad_half_width - np.abs(X), 0.0, 1.0)
     transmission = 1.0 - c_solid * (1.0 - 0.04)
     truth = {"gap": h, "tilt": scene.tilt}
     if wet:
-        z, r, truth = bridge_profile(scene)
+        z, r, truth = scene.profile if scene.profile is not None else bridge_profile(scene)
+        truth = dict(truth)
         truth["tilt"] = scene.tilt
         dr = np.gradient(r, z)
         Zq = np.clip(Z, z[0], z[-1])
