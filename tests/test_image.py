@@ -129,3 +129,16 @@ def test_image_cli_measure_calibrate_and_folders(tmp_path):
     assert code == 2 and "not a readable image" in err
     code, out, err = cli("image", "measure", str(frames / "a.png"), "--scale", "fast")
     assert code == 2 and "--scale" in err
+
+
+@pytest.mark.parametrize("theta, radius", [(40, 180), (120, 180)])
+def test_sessile_drop_on_a_mirror_finds_the_baseline_from_the_reflection(theta, radius):
+    img, truth = synth.render_sessile(theta=theta, tilt=0.5, blur=2, noise=0.02, base_radius=radius, reflection=0.97)
+    ref, _ = synth.render_sessile(theta=theta, tilt=0.5, blur=2, noise=0.02, wet=False, seed=5, base_radius=radius,
+                                  reflection=0.97)
+    m = measure.measure(img, ref, mode="sessile")
+    assert m["valid"] and "baseline from the drop's reflection" in m["flags"]
+    # the mirror line is found to a fraction of a degree: the angles hold within 0.75 deg
+    assert m["contact_angle_left"] == pytest.approx(theta, abs=0.75)
+    assert m["contact_angle_right"] == pytest.approx(theta, abs=0.75)
+    assert m["volume"] == pytest.approx(truth["volume"], rel=0.01)

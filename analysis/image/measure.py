@@ -214,6 +214,11 @@ def _yl_curve(m: np.ndarray, r0: float, theta: float, P: float, steps: int = 80)
         q = 1.0 + u * u
         return u, q / r - P * q ** 1.5
 
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _yl_integrate(f, r, u, h, steps, rs, m, top)
+
+
+def _yl_integrate(f, r, u, h, steps, rs, m, top):
     for i in range(steps):
         k1 = f(r, u)
         k2 = f(r + 0.5 * h * k1[0], u + 0.5 * h * k1[1])
@@ -297,7 +302,17 @@ def measure(img: np.ndarray, reference: np.ndarray | None = None, mode: str = "b
         try:
             faces, tilt, reference = _prepared(reference, mode)
         except ValueError as exc:
-            return _invalid(str(exc), mode)
+            if mode != "sessile":
+                return _invalid(str(exc), mode)
+            # no opaque substrate: a reflecting one mirrors the drop about the baseline
+            try:
+                faces, tilt = _baseline_from_reflection(img / np.maximum(reference, 1e-6))
+            except ValueError as exc2:
+                return _invalid(f"{exc}; {exc2}", mode)
+            flags.append("baseline from the drop's reflection")
+            if abs(tilt) > 1e-4:
+                reference = _rotate(reference, tilt)
+                faces, _ = _baseline_from_reflection(_rotate(img, tilt) / np.maximum(reference, 1e-6))
         if abs(tilt) > 1e-4:
             img = _rotate(img, tilt)
     else:
@@ -437,6 +452,59 @@ def measure(img: np.ndarray, reference: np.ndarray | None = None, mode: str = "b
     res["flags"] = flags
     res["units"] = _units(mode, pixel_size is not None)
     return res
+
+
+def _mirror_row(edge: np.ndarray, rows: np.ndarray) -> float | None:
+    """The row about which an edge curve x(v) is mirror-symmetric (the reflection's axis):
+    the v minimising the mismatch of x(v - d) and x(v + d), refined to a subpixel vertex."""
+    if len(rows) < 20:
+        return None
+    x = np.interp(np.arange(rows[0], rows[-1] + 1), rows, edge)
+    n = len(x)
+    best = []
+    for c in range(8, n - 8):
+        d = min(c, n - 1 - c, 60)
+        best.append((float(np.mean((x[c - d:c] [::-1] - x[c + 1:c + 1 + d]) ** 2)) if d > 3 else np.inf, c))
+    costs = np.array([b[0] for b in best])
+    # the baseline is a kink of the silhouette (a V in x(v)); a sphere's equator is also a
+    # mirror line of x(v) but a smooth one: among the local minima, keep the sharpest kink
+    minima = [k for k in range(1, len(costs) - 1) if costs[k] <= costs[k - 1] and costs[k] <= costs[k + 1]
+              and np.isfinite(costs[k])]
+    if not minima:
+        minima = [int(np.argmin(costs))]
+    minima = sorted(minima, key=lambda k: costs[k])[:4]
+
+    def kink(k):
+        c = best[k][1]
+        lo, hi = max(c - 10, 0), min(c + 10, n - 1)
+        return abs(x[c] - x[lo]) / max(c - lo, 1) + abs(x[hi] - x[c]) / max(hi - c, 1)
+
+    k = max(minima, key=kink)
+    c = best[k][1]
+    if 0 < k < len(costs) - 1:
+        y0, y1, y2 = costs[k - 1], costs[k], costs[k + 1]
+        den = y0 - 2 * y1 + y2
+        c = c + (0.5 * (y0 - y2) / den if den > 0 else 0.0)
+    return rows[0] + c
+
+
+def _baseline_from_reflection(ratio: np.ndarray):
+    """Faces(bottom = the mirror line through the two contact points) and the tilt, for a
+    drop on a reflecting substrate."""
+    H, W = ratio.shape
+    pts = _rows_edges(ratio, np.arange(1, H - 1), 1.0)
+    if len(pts) < 20:
+        raise ValueError("no drop and reflection found")
+    P = np.array(pts)
+    vl = _mirror_row(P[:, 0], P[:, 2])
+    vr = _mirror_row(P[:, 1], P[:, 2])
+    if vl is None or vr is None:
+        raise ValueError("no mirror line found between the drop and its reflection")
+    ul = float(np.interp(vl, P[:, 2], P[:, 0]))
+    ur = float(np.interp(vr, P[:, 2], P[:, 1]))
+    b = (vr - vl) / (ur - ul) if ur != ul else 0.0
+    a = vl - b * ul
+    return Faces(None, (a, b, 0.3), 1.0), math.atan(b)
 
 
 _PREPARED: dict = {}

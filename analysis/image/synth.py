@@ -176,9 +176,11 @@ def render_gauge(width=1024, height=768, thickness=500.0, tilt=0.5, blur=1.5, no
 
 
 def render_sessile(width=1024, height=768, base_radius=220.0, theta=70.0, tilt=0.0, blur=1.5, noise=0.01,
-                   baseline=560.0, wet=True, seed=2, rng=None):
+                   baseline=560.0, wet=True, seed=2, rng=None, reflection: float = 0.0):
     """A sessile drop (zero-gravity spherical cap: exact Young-Laplace) of base radius and
-    contact angle on an opaque substrate whose face is at row ``baseline``."""
+    contact angle on a substrate whose face is at row ``baseline``: opaque, or, with
+    ``reflection`` > 0, a mirror that shows the back light (at that fraction) and the drop's
+    mirror image below the baseline."""
     import cv2
 
     rng = rng if rng is not None else np.random.default_rng(seed)
@@ -192,7 +194,9 @@ def render_sessile(width=1024, height=768, base_radius=220.0, theta=70.0, tilt=0
     X = du * math.cos(phi) + dv * math.sin(phi)
     Z = -(-du * math.sin(phi) + dv * math.cos(phi))
     c_solid = np.clip(0.5 - Z, 0.0, 1.0)
-    transmission = 1.0 - c_solid * 0.96
+    transmission = 1.0 - c_solid * (0.96 if reflection <= 0 else 1.0 - reflection)
+    if reflection > 0:
+        Z = np.abs(Z)                 # the mirror image below the baseline
     if wet:
         d = np.hypot(X, Z - z0) - R
         c_liq = np.clip(0.5 - d, 0.0, 1.0) * (Z > -0.5)
