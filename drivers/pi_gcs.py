@@ -23,6 +23,9 @@ GCS_ERRORS = {
     17: "parameter out of range", 24: "incorrect number of parameters",
 }
 
+#: servo update time of the wave generator's clock, by model (assumed; HPA? lists it)
+SERVO_CYCLE = {"E-709": 50e-6, "E-712": 20e-6, "E-727": 20e-6}
+
 #: metres per controller position unit, by controller model (overridable by config)
 UNIT_SCALE = {"C-863": 1e-3, "E-709": 1e-6, "E-712": 1e-6, "E-727": 1e-6}
 
@@ -215,6 +218,41 @@ class PIGCS2:
         code = self.error()
         if code not in (0, 10):
             raise CommandRejected(self.name, f"error {code}: {GCS_ERRORS.get(code, '')}", raw, None, code)
+
+    # --- wave generator (E-7xx) -----------------------------------------------------------
+    def wave_sine(self, frequency: float, amplitude_pp: float, offset: float, cycles: int = 0,
+                  table: int = 1, generator: int = 1, servo_cycle: float | None = None,
+                  table_length: int = 8192) -> dict:
+        """Drive the axis with the controller's wave generator: a ``SIN_P`` curve of
+        ``amplitude_pp`` (m) about ``offset`` (m) at ``frequency`` (Hz), ``cycles`` times (0:
+        until stopped). The limits are checked first; the wave is defined (``WAV``), tied to
+        the generator (``WSL``), counted (``WGC``), clocked (``WTR``) and started (``WGO``)."""
+        lo, hi = self.limits()
+        if offset - amplitude_pp / 2 < lo - 1e-12 or offset + amplitude_pp / 2 > hi + 1e-12:
+            raise LimitError(self.name, f"wave {offset - amplitude_pp / 2:.6g}..{offset + amplitude_pp / 2:.6g} m "
+                             f"leaves the soft limits [{lo:.6g}, {hi:.6g}] m", "WAV")
+        cycle = servo_cycle if servo_cycle is not None else SERVO_CYCLE.get(self.model, 50e-6)
+        rate = 1
+        points = round(1.0 / (frequency * cycle))
+        while points > table_length:
+            rate += 1
+            points = round(1.0 / (frequency * cycle * rate))
+        if points < 8:
+            raise LimitError(self.name, f"{frequency:g} Hz needs fewer than 8 points per period at a "
+                             f"{cycle * 1e6:g} us servo cycle", "WAV")
+        a, o = amplitude_pp / self.scale, (offset - amplitude_pp / 2) / self.scale
+        self.send(f"WAV {table} X SIN_P {points} {a:.6f} {o:.6f} {points} 0 {points // 2}")
+        self.send(f"WSL {generator} {table}")
+        self.send(f"WGC {generator} {int(cycles)}")
+        self.send(f"WTR {generator} {rate} 0")
+        self.send(f"WGO {generator} 1")
+        return {"points": points, "table_rate": rate, "frequency": 1.0 / (points * cycle * rate)}
+
+    def wave_stop(self, generator: int = 1) -> None:
+        self.send(f"WGO {generator} 0")
+
+    def wave_running(self, generator: int = 1) -> bool:
+        return self._axis_values("WGO?", [str(generator)])[str(generator)] != "0"
 
     # --- single-byte commands ---------------------------------------------------------------
     def _byte(self, b: int) -> bytes:

@@ -74,3 +74,33 @@ class PiezoActuator:
     def identity(self) -> dict:
         return {"instrument": self.name, "amplifier": vars(self.amp), "stack": vars(self.stack),
                 "generator": self.gen.identity()}
+
+
+class WaveGeneratorDrive:
+    """The harmonic drive from a PI controller's own wave generator (E-7xx): same ``sine`` /
+    ``stop`` / ``plan_sine`` as PiezoActuator, strokes in m on the closed-loop axis."""
+
+    def __init__(self, controller, name: str = "wave-drive"):
+        self.ctl, self.name = controller, name
+        lo, hi = controller.limits()
+        self.max_stroke = hi - lo
+        self.default_centre = 0.5 * (lo + hi)
+
+    def plan_sine(self, frequency: float, stroke_pp: float, mean_stroke: float | None = None) -> dict:
+        centre = self.default_centre if mean_stroke is None else mean_stroke
+        lo, hi = self.ctl.limits()
+        if centre - stroke_pp / 2 < lo or centre + stroke_pp / 2 > hi:
+            raise LimitError(self.name, f"stroke {centre - stroke_pp / 2:.6g}..{centre + stroke_pp / 2:.6g} m leaves "
+                             f"the axis's [{lo:.6g}, {hi:.6g}] m")
+        return {"frequency": frequency, "stroke": stroke_pp, "offset": centre, "f_max": float("inf")}
+
+    def sine(self, frequency: float, stroke_pp: float, mean_stroke: float | None = None) -> dict:
+        plan = self.plan_sine(frequency, stroke_pp, mean_stroke)
+        plan.update(self.ctl.wave_sine(frequency, stroke_pp, plan["offset"]))
+        return plan
+
+    def stop(self) -> None:
+        self.ctl.wave_stop()
+
+    def identity(self) -> dict:
+        return {"instrument": self.name, "kind": "PI wave generator", "controller": self.ctl.identity()}

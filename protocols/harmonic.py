@@ -64,7 +64,10 @@ class Harmonic:
         daq = ctx.role("daq")
         disp = ctx.role("displacement")
         force = ctx.role("force")
-        self.centre = self.s["mean_stroke"] if self.s["mean_stroke"] >= 0 else piezo.stack.max_stroke / 2
+        default = getattr(piezo, "default_centre", None)
+        if default is None:
+            default = piezo.stack.max_stroke / 2
+        self.centre = self.s["mean_stroke"] if self.s["mean_stroke"] >= 0 else default
         try:
             plans = [piezo.plan_sine(f, self.s["stroke"], self.centre) for f in self.freqs]
         except LimitError as exc:

@@ -17,6 +17,7 @@ class Axis:
         self._t0 = 0.0
         self._duration = 0.0
         self._v = velocity
+        self.wave = None            # a wave generator's position function, while it runs
 
     def _plan(self, t: float, target: float) -> None:
         self._start_pos = self.position(t)
@@ -39,6 +40,10 @@ class Axis:
         return self._target
 
     def position(self, t: float) -> float:
+        if self.wave is not None:
+            p = self.wave(t)
+            if p is not None:
+                return p
         tau = t - self._t0
         if tau >= self._duration or self._duration == 0:
             return self._target

@@ -46,6 +46,9 @@ class PIGCSSim:
         self.reference_position = reference_position
         self._referencing = False
         self._inbuf = b""
+        self.waves: dict[int, dict] = {}
+        self.wave_gen = {"table": 1, "cycles": 0, "rate": 1, "running": False, "t0": 0.0}
+        self.servo_cycle = {"E-709": 50e-6}.get(model, 50e-6)
         if not self.spec["needs_reference"]:
             self.axis.referenced = True
 
@@ -123,6 +126,27 @@ class PIGCSSim:
                 return None
             pairs.append((a, float(v)))
         return pairs
+
+    # --- wave generator -------------------------------------------------------------------
+    def _wave_running(self, t: float) -> bool:
+        g = self.wave_gen
+        if not g["running"]:
+            return False
+        if g["cycles"] > 0:
+            w = self.waves[g["table"]]
+            if t - g["t0"] >= g["cycles"] * w["length"] * self.servo_cycle * g["rate"]:
+                return False
+        return True
+
+    def _wave_position(self, t: float) -> float | None:
+        """Axis position (m) while the generator runs: SIN_P starts at its minimum."""
+        if not self._wave_running(t):
+            return None
+        g, w = self.wave_gen, self.waves[self.wave_gen["table"]]
+        period = w["length"] * self.servo_cycle * g["rate"]
+        phase = 2 * 3.141592653589793 * (t - g["t0"]) / period
+        import math as _m
+        return (w["offset"] + 0.5 * w["amp"] * (1 - _m.cos(phase))) * self.unit
 
     # --- commands -----------------------------------------------------------------------
     def handle(self, line: str):
@@ -211,6 +235,60 @@ class PIGCSSim:
                     return None
                 ax.velocity = v * self.unit
             return None
+        if cmd in ("WAV", "WSL", "WGC", "WTR", "WGO", "WGO?") and self.model == "C-863":
+            self._set_error(2)
+            return None
+        if cmd == "WAV":
+            # WAV <table> X SIN_P <seglength> <amp> <offset> <wavelength> <start> <centre>
+            if len(args) != 9 or args[1] != "X" or args[2] != "SIN_P":
+                self._set_error(24 if len(args) != 9 else 1)
+                return None
+            try:
+                table, seg, amp, off, length = int(args[0]), int(args[3]), float(args[4]), float(args[5]), int(args[6])
+            except ValueError:
+                self._set_error(1)
+                return None
+            if not (1 <= table <= 4 and 8 <= length <= 8192 and seg == length):
+                self._set_error(17)
+                return None
+            lo, hi = ax.low / self.unit, ax.high / self.unit
+            if off < lo - 1e-9 or off + amp > hi + 1e-9:
+                self._set_error(7)
+                return None
+            self.waves[table] = {"amp": amp, "offset": off, "length": length}
+            return None
+        if cmd in ("WSL", "WGC", "WTR"):
+            try:
+                vals = [int(float(a)) for a in args]
+            except ValueError:
+                self._set_error(1)
+                return None
+            if (cmd == "WTR" and len(vals) != 3) or (cmd != "WTR" and len(vals) != 2) or vals[0] != 1:
+                self._set_error(24 if vals and vals[0] == 1 else 15)
+                return None
+            key = {"WSL": "table", "WGC": "cycles", "WTR": "rate"}[cmd]
+            if cmd == "WSL" and vals[1] not in self.waves:
+                self._set_error(17)
+                return None
+            self.wave_gen[key] = max(vals[1], 1) if cmd == "WTR" else vals[1]
+            return None
+        if cmd == "WGO":
+            if len(args) != 2 or args[0] != "1":
+                self._set_error(24)
+                return None
+            start = args[1] != "0"
+            if start and (not ax.servo or self.wave_gen["table"] not in self.waves):
+                self._set_error(5)
+                return None
+            self.wave_gen.update(running=start, t0=t)
+            if start:
+                ax.wave = self._wave_position
+            else:
+                ax.wave = None
+                ax.halt(t)
+            return None
+        if cmd == "WGO?":
+            return [f"1={int(self._wave_running(t))}"]
         if cmd == "HLT":
             if self._axes(args) is not None:
                 ax.halt(t)

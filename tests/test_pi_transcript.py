@@ -118,3 +118,28 @@ def test_timeout_names_command():
     d, t = pi([(b"POS? 1\n", TIMEOUT)])
     with pytest.raises(InstrumentTimeout, match="POS"):
         d.position()
+
+
+def test_wave_generator_transcript():
+    d, t = pi([(b"TMN? A\n", b"A=0.0000000\n"), (b"TMX? A\n", b"A=200.0000000\n"),
+               (b"WAV 1 X SIN_P 1000 10.000000 95.000000 1000 0 500\n", b""), OK,
+               (b"WSL 1 1\n", b""), OK, (b"WGC 1 0\n", b""), OK, (b"WTR 1 1 0\n", b""), OK,
+               (b"WGO 1 1\n", b""), OK, (b"WGO? 1\n", b"1=1\n"), (b"WGO 1 0\n", b""), OK],
+              model="E-709", axis="A")
+    plan = d.wave_sine(20.0, 10e-6, 100e-6)
+    assert plan["points"] == 1000 and plan["table_rate"] == 1 and plan["frequency"] == pytest.approx(20.0)
+    assert d.wave_running()
+    d.wave_stop()
+    with pytest.raises(LimitError, match="soft limits"):
+        d.wave_sine(20.0, 10e-6, 198e-6)           # refused before anything is sent
+    assert t.done()
+
+
+def test_slow_waves_use_a_table_rate():
+    d, t = pi([(b"TMN? A\n", b"A=0\n"), (b"TMX? A\n", b"A=200\n"),
+               (b"WAV 1 X SIN_P 6667 10.000000 95.000000 6667 0 3333\n", b""), OK,
+               (b"WSL 1 1\n", b""), OK, (b"WGC 1 3\n", b""), OK, (b"WTR 1 3 0\n", b""), OK,
+               (b"WGO 1 1\n", b""), OK], model="E-709", axis="A")
+    plan = d.wave_sine(1.0, 10e-6, 100e-6, cycles=3)      # 20000 points at rate 1: too long
+    assert plan["table_rate"] == 3 and plan["points"] == 6667    # the smallest rate that fits 8192
+    assert plan["frequency"] == pytest.approx(1.0, rel=1e-4)

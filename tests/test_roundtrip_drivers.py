@@ -123,3 +123,24 @@ def test_e709_driver_in_micrometres(bench):
         fine.wait_on_target(timeout=3)
     finally:
         fine.close()
+
+
+def test_wave_generator_drive_on_the_simulated_e709():
+    from capillab.drivers.piezo import WaveGeneratorDrive
+
+    b = SimulatedBench.start("pi-e709")
+    try:
+        ctl = PIGCS2(open_transport(b.config["instruments"]["pi-e709"]["url"], "e709"), "e709", "E-709")
+        drive = WaveGeneratorDrive(ctl)
+        plan = drive.sine(20.0, 10e-6)
+        assert plan["frequency"] == pytest.approx(20.0)
+        assert ctl.wave_running()
+        pos = [ctl.position() for _ in range(300)]
+        assert max(pos) - min(pos) == pytest.approx(10e-6, rel=0.05)
+        assert np.mean(pos) == pytest.approx(drive.default_centre, abs=1e-6)
+        drive.stop()
+        assert not ctl.wave_running()
+        with pytest.raises(LimitError):
+            drive.sine(20.0, 250e-6)
+    finally:
+        b.stop()
