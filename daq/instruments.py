@@ -18,10 +18,10 @@ from .units import parse_quantity
 
 DRIVERS = ("keyence-lkg3000", "keyence-lkg5000", "pi-gcs2", "pi-gcs1", "cantilever", "ft-s270",
            "lc-2440", "nidaq", "scpi-dmm", "simulated-ai", "agilent-33220a", "agilent-33500", "piezo", "analog-displacement", "opencv-camera",
-           "folder-camera", "simulated-camera")
+           "folder-camera", "simulated-camera", "pi-wave-drive")
 #: drivers built on another instrument of the bench (named by ``sensor``, ``input`` or ``generator``)
 _ON_OTHER = {"cantilever": "sensor", "ft-s270": "input", "lc-2440": "input", "piezo": "generator",
-             "analog-displacement": "input"}
+             "analog-displacement": "input", "pi-wave-drive": "controller"}
 PIEZO_KEYS = {"gain": "", "v_min": "V", "v_max": "V", "current_limit": "A", "stroke_per_volt": "m/V",
               "max_stroke": "m", "capacitance": "F"}
 #: drivers with no transport URL
@@ -110,6 +110,10 @@ class Instruments:
                 scale=parse_quantity(spec.get("scale", 0.3e-3), "m/V", f"instruments.{name}.scale"),
                 offset=parse_quantity(spec.get("offset", 0.0), "m", f"instruments.{name}.offset"), name=name,
                 model="Keyence LC-2440" if driver == "lc-2440" else str(spec.get("model", "analog displacement")))
+        if driver == "pi-wave-drive":
+            from capillab.drivers.piezo import WaveGeneratorDrive
+
+            return WaveGeneratorDrive(self.by_name[spec["controller"]], name=name)
         if driver == "piezo":
             from capillab.drivers.piezo import Amplifier, PiezoActuator, Stack
 
