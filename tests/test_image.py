@@ -142,3 +142,28 @@ def test_sessile_drop_on_a_mirror_finds_the_baseline_from_the_reflection(theta, 
     assert m["contact_angle_left"] == pytest.approx(theta, abs=0.75)
     assert m["contact_angle_right"] == pytest.approx(theta, abs=0.75)
     assert m["volume"] == pytest.approx(truth["volume"], rel=0.01)
+
+
+def test_video_files_give_one_result_per_frame(tmp_path):
+    import cv2
+
+    sc = synth.Scene(theta_top=80, theta_bottom=80, blur=1.5, noise=0.01)
+    img, truth = synth.render(sc)
+    ref, _ = synth.render(sc, wet=False, rng=np.random.default_rng(4))
+    write_image(tmp_path / "ref.png", ref)
+    path = tmp_path / "run.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (1024, 768), isColor=False)
+    assert writer.isOpened()
+    for _ in range(3):
+        writer.write(np.clip(img, 0, 255).astype(np.uint8))
+    writer.release()
+    ref8 = tmp_path / "ref8.png"
+    cv2.imwrite(str(ref8), np.clip(ref, 0, 255).astype(np.uint8))
+    code, out, err = cli("image", "measure", str(path), "--reference", str(ref8), "--json")
+    assert code == 0, err
+    rows = json.loads(out)
+    assert [r["image"] for r in rows] == [f"{path}#{i}" for i in range(3)]
+    for r in rows:
+        assert r["valid"], r["flags"]
+        assert r["gap"] == pytest.approx(truth["gap"], abs=1.0)          # 8-bit, JPEG-compressed frames
+        assert r["contact_angle_bottom_left"] == pytest.approx(80, abs=2.0)
