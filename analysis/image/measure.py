@@ -429,6 +429,7 @@ def measure(img: np.ndarray, reference: np.ndarray | None = None, mode: str = "b
     res.update({"gap": gap * k, "gap_std": max(gap_std, 0.05) * k,
                 "volume": volume * k ** 3, "volume_left": vols["left"] * k ** 3,
                 "volume_right": vols["right"] * k ** 3, "volume_std": volume_std * k ** 3,
+                "volume_left_std": noise_v * k ** 3, "volume_right_std": noise_v * k ** 3,
                 "tilt": math.degrees(tilt)})
     if mode == "bridge":
         for (face, side), (theta, std) in angles.items():
@@ -443,6 +444,7 @@ def measure(img: np.ndarray, reference: np.ndarray | None = None, mode: str = "b
             res["base_width"] = (al[3] + ar[3]) * k
             res["base_width_std"] = 0.5 * k
         res["height"] = gap * k
+        res["height_std"] = gap_std * k
     if abs(vols["left"] - vols["right"]) > 0.05 * volume:
         flags.append("left/right volume mismatch above 5 %")
     for face in ("top", "bottom"):
@@ -561,7 +563,8 @@ def _mid_row(faces: Faces, u: float, mode: str, H: int) -> float:
 def _units(mode: str, si: bool) -> dict:
     length = "m" if si else "px"
     u = {"gap": length, "gap_std": length, "volume": f"{length}^3", "volume_left": f"{length}^3",
-         "volume_right": f"{length}^3", "volume_std": f"{length}^3", "tilt": "deg"}
+         "volume_right": f"{length}^3", "volume_std": f"{length}^3", "volume_left_std": f"{length}^3",
+         "volume_right_std": f"{length}^3", "tilt": "deg"}
     if mode == "bridge":
         for face in ("top", "bottom"):
             for side in ("left", "right"):
@@ -569,7 +572,7 @@ def _units(mode: str, si: bool) -> dict:
     else:
         u.update({"contact_angle_left": "deg", "contact_angle_right": "deg", "contact_angle_left_std": "deg",
                   "contact_angle_right_std": "deg", "base_width": length, "base_width_std": length,
-                  "height": length})
+                  "height": length, "height_std": length})
     return u
 
 
