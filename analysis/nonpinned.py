@@ -250,7 +250,7 @@ def _check_inputs(gap, volume, surface_tension, theta1, theta2):
             raise ModelError(f"{name} must lie in [0, 180) deg, got {math.degrees(th):.6g} deg")
 
 
-def _shoot(solid, lower, gap, theta1, t, P, L, t_eval=None):
+def _shoot(solid, lower, gap, theta1, t, P, L):
     """Integrate the meridian (lengths scaled by L) from the upper triple line down to the
     lower solid. Returns (psi_end, volume, r_end, z_end, sol) or None when the meridian never
     reaches it (pinches, climbs away)."""
@@ -285,7 +285,7 @@ def _shoot(solid, lower, gap, theta1, t, P, L, t_eval=None):
 
     span = 20.0 * (r1 + z1) + 10.0
     sol = solve_ivp(rhs, (0.0, span), (r1, z1, psi0, 0.0, 0.0), events=(hit_lower, pinch, climb, loop),
-                    rtol=1e-10, atol=1e-12, method="DOP853" if t_eval is None else "RK45", t_eval=t_eval)
+                    rtol=1e-10, atol=1e-12, method="DOP853")
     if sol.status != 1 or len(sol.t_events[0]) == 0:
         return None
     y = sol.y_events[0][0]
@@ -410,16 +410,3 @@ def rupture_distance(solid, volume: float, surface_tension: float, theta_solid: 
             break
     return gap
 
-
-def dense_profile(solid, sol: MeniscusSolution, volume: float, theta_solid: float, lower=None,
-                  points: int = 2000) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The meridian of a solved meniscus at ``points`` arc-length stations: (r, z, psi), lengths
-    in the units of the solve (for rendering synthetic images with exact profiles)."""
-    lower = lower or Plane()
-    L = solid.scale
-    t, P = sol._x
-    s_end = _shoot(solid, lower, sol.gap, theta_solid, t, P, L)[4].t_events[0][0]
-    s = np.linspace(0.0, s_end, points)
-    ode = _shoot(solid, lower, sol.gap, theta_solid, t, P, L, t_eval=s)[4]
-    y = ode.y
-    return y[0] * L, y[1] * L, y[2]

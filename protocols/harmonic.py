@@ -15,6 +15,8 @@ from capillab.daq.errors import ConfigError, RunFailed
 from capillab.daq.settings import Setting
 from capillab.drivers.errors import LimitError
 
+from .acquire import blocks
+
 
 def parse_frequencies(text: str) -> list[float]:
     s = str(text)
@@ -92,24 +94,14 @@ class Harmonic:
             block = max(1, min(n_total, int(rate / 10)))
             if camera is not None:
                 ctx.record_frame("camera", camera.grab())
-            daq.start(rate, block)
             ctx.event("frequency", i, f"{f:.6g} Hz at {rate:g} S/s")
-            got = 0
-            try:
-                while got < n_total:
-                    b = daq.read_block()
-                    n = min(b.n, n_total - got)
-                    t = ctx.run_time(b.t0) + np.arange(n) / b.rate
-                    x = disp.to_displacement(b.data[disp.channel, :n])
-                    F = force.to_force(b.data[force.channel, :n])
+            with blocks(ctx, daq, rate, n_total, block) as it:
+                for t, data in it:
+                    F = force.to_force(data[force.channel])
                     if hasattr(force, "guard"):
                         force.guard(F)
-                    ctx.record_block("displacement", t, x)
+                    ctx.record_block("displacement", t, disp.to_displacement(data[disp.channel]))
                     ctx.record_block("force", t, F)
-                    got += n
-                    ctx.checkpoint()
-            finally:
-                daq.stop()
             ctx.event("frequency-end", i)
         piezo.stop()
         ctx.progress(len(self.freqs), len(self.freqs), "frequencies")

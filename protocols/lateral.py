@@ -9,31 +9,20 @@ input.
 """
 from __future__ import annotations
 
-import numpy as np
-
 from capillab.analysis import lateral_fit
 from capillab.daq.errors import ConfigError
 from capillab.daq.settings import Setting
 from capillab.daq.units import parse_range
 
+from .acquire import blocks
+
 
 def record(ctx, daq, sensors: dict, rate: float, duration: float) -> None:
     """Acquire ``duration`` s at ``rate`` from ``daq`` and record each sensor's stream."""
-    total = int(round(rate * duration))
-    block = max(1, int(rate / 10))
-    daq.start(rate, block)
-    got = 0
-    try:
-        while got < total:
-            b = daq.read_block()
-            n = min(b.n, total - got)
-            t = ctx.run_time(b.t0) + np.arange(n) / b.rate
+    with blocks(ctx, daq, rate, int(round(rate * duration)), max(1, int(rate / 10))) as it:
+        for t, data in it:
             for stream, sensor in sensors.items():
-                ctx.record_block(stream, t, sensor.to_displacement(b.data[sensor.channel, :n]))
-            got += n
-            ctx.checkpoint()
-    finally:
-        daq.stop()
+                ctx.record_block(stream, t, sensor.to_displacement(data[sensor.channel]))
 
 
 class _Lateral:

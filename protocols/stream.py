@@ -10,6 +10,8 @@ import numpy as np
 from capillab.daq.errors import ConfigError, RunFailed
 from capillab.daq.settings import Setting
 
+from .acquire import blocks
+
 
 class Stream:
     NAME = "stream"
@@ -51,25 +53,15 @@ class Stream:
             if name not in ai.channels:
                 raise RunFailed(f"the input has no channel {name!r} (it has {', '.join(ai.channels)})")
             index.append(ai.channels.index(name))
-        ai.start(self.s["rate"], self.block)
         ctx.event("step", detail=f"{len(self.names)} channels at {self.s['rate']:g} S/s for "
                                  f"{self.s['duration']:g} s ({self.total} samples each)")
-        done, blocks = 0, 0
         n_blocks = math.ceil(self.total / self.block)
-        try:
-            while done < self.total:
-                block = ai.read_block(timeout=max(5.0, 10 * self.block / self.s["rate"]))
-                n = min(block.n, self.total - done)
-                times = ctx.run_time(block.t0) + np.arange(n) / block.rate
+        with blocks(ctx, ai, self.s["rate"], self.total, self.block) as it:
+            for count, (times, data) in enumerate(it, start=1):
                 for name, i in zip(self.names, index):
-                    ctx.record_block(name, times, block.data[i, :n])
-                done += n
-                blocks += 1
-                if blocks % 20 == 0 or done >= self.total:
-                    ctx.progress(blocks, n_blocks, "blocks")
-                ctx.checkpoint()
-        finally:
-            ai.stop()
+                    ctx.record_block(name, times, data[i])
+                if count % 20 == 0 or count == n_blocks:
+                    ctx.progress(count, n_blocks, "blocks")
 
     def _run_lkg(self, ctx) -> None:
         """High rates from the LK-G: the controller stores up to 65536 points at its own

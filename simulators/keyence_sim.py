@@ -54,9 +54,8 @@ class KeyenceLKGSim:
     def _sample(self, out: int) -> str:
         self.world.advance()
         avg = 4 ** self.averaging.get(out, 0)
-        raw = self.measure() + self.rng.normal(0.0, self.noise / math.sqrt(avg))
-        if abs(self.measure()) > RANGE_MM * 1e-3:
-            raw = self.measure()
+        true = self.measure()
+        raw = true + self.rng.normal(0.0, self.noise / math.sqrt(avg)) if abs(true) <= RANGE_MM * 1e-3 else true
         return self._format(self._value_mm(out, raw))
 
     # --- storage ------------------------------------------------------------------------

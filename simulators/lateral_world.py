@@ -21,6 +21,7 @@ from scipy.linalg import expm
 
 from capillab.analysis import lateral, liquids
 
+from .history import History
 from .kinematics import Axis
 
 
@@ -89,9 +90,8 @@ class LateralWorld:
         slow = lam[np.argmax(lam.real)]
         self.X = np.zeros(size)
         self.ix, self.iv = ix, iv
-        self.history_t = [0.0]
-        self.history_x = [0.0]
-        self.history_e = [0.0]
+        self.history = History(("x", "e"))
+        self.history.append(0.0, x=0.0, e=0.0)
         tau = math.sqrt(m / k_tot)
         self.truth = {"lateral_stiffness": self.kc, "tau_c": -1.0 / slow.real, "tau": tau,
                       "tau_d": -1.0 / slow.real / tau, "shuttle_stiffness": ksh, "shuttle_mass": m,
@@ -125,19 +125,13 @@ class LateralWorld:
                 b[self.iv] = (self.kc * e + self._remainder(x, e) + self.extra_force) / m
                 self.X = self.E @ self.X + self.Phi @ b
                 self.t += dt
-                self.history_t.append(self.t)
-                self.history_x.append(self.X[self.ix])
-                self.history_e.append(e)
-            if len(self.history_t) > 600000:
-                for hist in (self.history_t, self.history_x, self.history_e):
-                    del hist[:300000]
+                self.history.append(self.t, x=self.X[self.ix], e=e)
 
     def sample(self, times_mono: np.ndarray, what: str) -> np.ndarray:
         t = np.asarray(times_mono) - self.t0
         self.advance_to(float(np.max(t)) + self.cfg.dt)
         with self.lock:
-            hist = self.history_x if what == "x" else self.history_e
-            return np.interp(t, self.history_t, hist)
+            return self.history.at(t, what)
 
     # --- operator actions ------------------------------------------------------------------
     def release(self, displacement: float) -> None:

@@ -10,6 +10,7 @@ error 5, beyond the soft limits error 7; STP and #24 stop and set error 10.
 """
 from __future__ import annotations
 
+import math
 import re
 
 MODELS = {
@@ -77,7 +78,7 @@ class PIGCSSim:
             if target != self.address:
                 return b""
             prefix = f"0 {self.address} "
-            line = (m.group(3) if m.group(2) is None else m.group(3))
+            line = m.group(3)          # the optional second number is the sender's address
         reply = self.handle(line.strip())
         if reply is None:
             return b""
@@ -144,9 +145,8 @@ class PIGCSSim:
             return None
         g, w = self.wave_gen, self.waves[self.wave_gen["table"]]
         period = w["length"] * self.servo_cycle * g["rate"]
-        phase = 2 * 3.141592653589793 * (t - g["t0"]) / period
-        import math as _m
-        return (w["offset"] + 0.5 * w["amp"] * (1 - _m.cos(phase))) * self.unit
+        phase = 2 * math.pi * (t - g["t0"]) / period
+        return (w["offset"] + 0.5 * w["amp"] * (1 - math.cos(phase))) * self.unit
 
     # --- commands -----------------------------------------------------------------------
     def handle(self, line: str):

@@ -23,6 +23,7 @@ import numpy as np
 
 from capillab.analysis import liquids, nonpinned
 
+from .history import History
 from .kinematics import Axis
 
 
@@ -77,8 +78,7 @@ class PullOffWorld:
         self.hung_mass = 0.0
         self.bridged = False
         self.events: list[tuple[float, str]] = []
-        self.history_t: list[float] = []
-        self.history_d: list[float] = []
+        self.history = History(("deflection",), keep=200000)
         self._tabulate()
 
     # --- the bridge force table --------------------------------------------------------
@@ -140,11 +140,7 @@ class PullOffWorld:
                     f += cfg.contact_stiffness * gap     # contact pushes the beam down
                     dfdd -= cfg.contact_stiffness
                 self.deflection += dt * f / (c + dt * max(-dfdd, 0.0))
-                self.history_t.append(self.t)
-                self.history_d.append(self.deflection)
-            if len(self.history_t) > 400000:
-                del self.history_t[:200000]
-                del self.history_d[:200000]
+                self.history.append(self.t, deflection=self.deflection)
 
     def hang_mass(self, mass: float) -> None:
         """A proof mass hung on the beam (an operator action); 0 takes it off."""
@@ -155,4 +151,4 @@ class PullOffWorld:
     def deflection_at(self, times: np.ndarray) -> np.ndarray:
         """Beam deflection at past world times (interpolated in the history)."""
         with self.lock:
-            return np.interp(times, self.history_t, self.history_d)
+            return self.history.at(times, "deflection")

@@ -75,22 +75,19 @@ def find_faces(img: np.ndarray, mode: str = "bridge", avoid: tuple[float, float]
     return Faces(top, fb[:3], blur)
 
 
-def _normalise(img, ref, faces: Faces, liquid_cols=None):
+def _normalise(img, ref):
+    """The image over its background: the dry reference, or, without one, a straight line
+    per row fitted to the outer tenths of the row."""
     if ref is not None:
         return img.astype(np.float64) / np.maximum(ref.astype(np.float64), 1e-6)
     H, W = img.shape
     margin = max(8, W // 10)
     u = np.arange(W, dtype=np.float64)
-    if liquid_cols is not None:
-        mask = (u < liquid_cols[0] - 20) | (u > liquid_cols[1] + 20)
-    else:
-        mask = (u < margin) | (u > W - margin)
-    out = np.empty((H, W))
-    for v in range(H):
-        row = img[v].astype(np.float64)
-        coef = np.polyfit(u[mask], row[mask], 1)
-        out[v] = row / np.maximum(np.polyval(coef, u), 1e-6)
-    return out
+    mask = (u < margin) | (u > W - margin)
+    A = np.column_stack([u[mask], np.ones(mask.sum())])
+    coef = np.linalg.lstsq(A, img[:, mask].astype(np.float64).T, rcond=None)[0]     # (2, H)
+    background = coef[0][:, None] * u[None, :] + coef[1][:, None]
+    return img.astype(np.float64) / np.maximum(background, 1e-6)
 
 
 def _first_crossing(block: np.ndarray, thr: np.ndarray, from_left: bool):
@@ -172,18 +169,7 @@ def _contact(r: np.ndarray, m: np.ndarray, m0: float, m1: float):
     rr, mm = r[sel], m[sel]
     xc, yc, rho, sd = fit_circle(rr, mm)
     near = rr[np.argmin(mm)]
-    disc = rho * rho - yc * yc
-    if disc > 0:
-        cands = [xc - math.sqrt(disc), xc + math.sqrt(disc)]
-        r0 = min(cands, key=lambda c: abs(c - near))
-        m_at = 0.0
-    else:                                     # the circle misses the face: closest point
-        r0, m_at = xc, yc - math.copysign(rho, yc)
-    # tangent at (r0, m_at), oriented into the liquid (m increasing)
-    tr, tm = -(m_at - yc), (r0 - xc)
-    if tm < 0 or (tm == 0 and tr > 0):
-        tr, tm = -tr, -tm
-    theta = math.degrees(math.pi - math.atan2(tm, tr))
+    theta, r0 = _tangent_angle((xc, yc, rho), near)
     # uncertainty: spread of the angle over the two halves of the window, and the fit noise
     halves = []
     mid = 0.5 * (m0 + m1)
@@ -192,7 +178,7 @@ def _contact(r: np.ndarray, m: np.ndarray, m0: float, m1: float):
         if sub.sum() >= 6:
             try:
                 c = fit_circle(rr[sub], mm[sub])
-                halves.append(_tangent_angle(c, near))
+                halves.append(_tangent_angle(c, near)[0])
             except (np.linalg.LinAlgError, ValueError):
                 pass
     spread = float(np.std(halves + [theta])) if halves else 0.0
@@ -263,18 +249,21 @@ def _contact_yl(r: np.ndarray, m: np.ndarray, m0: float, m1: float, start):
     return math.degrees(fit.x[1]), std, fit.x[0]
 
 
-def _tangent_angle(circle, near):
-    xc, yc, rho, _ = circle
+def _tangent_angle(circle, near: float) -> tuple[float, float]:
+    """Where a fitted circle meets the face m = 0 (the crossing nearest ``near``, or the
+    circle's closest point if it misses the face): the contact angle (deg, through the
+    liquid) of its tangent there, and the contact radius r0."""
+    xc, yc, rho = circle[:3]
     disc = rho * rho - yc * yc
     if disc > 0:
         r0 = min((xc - math.sqrt(disc), xc + math.sqrt(disc)), key=lambda c: abs(c - near))
         m_at = 0.0
     else:
         r0, m_at = xc, yc - math.copysign(rho, yc)
-    tr, tm = -(m_at - yc), (r0 - xc)
+    tr, tm = -(m_at - yc), (r0 - xc)          # tangent, oriented into the liquid (m increasing)
     if tm < 0 or (tm == 0 and tr > 0):
         tr, tm = -tr, -tm
-    return math.degrees(math.pi - math.atan2(tm, tr))
+    return math.degrees(math.pi - math.atan2(tm, tr)), r0
 
 
 def _arc_r(circle, m: np.ndarray, near: float) -> np.ndarray:
@@ -329,7 +318,7 @@ def measure(img: np.ndarray, reference: np.ndarray | None = None, mode: str = "b
                 faces = find_faces(img, mode, avoid=_liquid_cols(img, faces, mode))
         except ValueError as exc:
             return _invalid(str(exc), mode)
-    ratio = _normalise(img, reference, faces)
+    ratio = _normalise(img, reference)
     blur = max(faces.blur, 0.5)
     ab, bb, sb = faces.bottom
     margin = 2.5 * blur + 1.0
@@ -355,11 +344,8 @@ def measure(img: np.ndarray, reference: np.ndarray | None = None, mode: str = "b
     def n_of(u, v):                      # height above the bottom face (perpendicular)
         return (ab + bb * u - v) / norm
 
-    def s_of(u, v):                      # position along the faces
-        return u
-
     nL, nR = n_of(uL, vv), n_of(uR, vv)
-    sL, sR = s_of(uL, vv), s_of(uR, vv)
+    sL, sR = uL, uR                      # the frame is rotated: rows run along the faces
     s_axis = float(np.median(0.5 * (sL + sR)))
     rL, rR = s_axis - sL, sR - s_axis
     u_axis = s_axis
@@ -369,7 +355,7 @@ def measure(img: np.ndarray, reference: np.ndarray | None = None, mode: str = "b
         v_top_axis = at + bt * u_axis
         v_bot_axis = ab + bb * u_axis
         gap = (v_bot_axis - v_top_axis) * math.cos(math.atan(bb))
-        gap_std = math.hypot(sb, st) / math.sqrt(max(len(P), 1)) + 0.0
+        gap_std = math.hypot(sb, st) / math.sqrt(max(len(P), 1))
     else:
         # the apex: the first drop into the liquid down the axis column
         col = int(round(min(max(u_axis, 0), W - 1)))
