@@ -34,12 +34,22 @@ def cmd_run(args) -> int:
     request = RunRequest(protocol=args.protocol, bench_file=args.bench, sim=args.sim,
                          config_file=args.config, overrides=parse_set_options(args.set),
                          out_dir=args.out, operator_name=args.operator, assume_yes=args.yes,
-                         analyze=not args.no_analyze, seed=args.seed)
+                         analyze=not args.no_analyze, seed=args.seed, speed=_speed(args))
     from tqdm.contrib.logging import logging_redirect_tqdm
 
     with logging_redirect_tqdm():         # log lines above the progress bar, never inside it
         outcome = run_session(request)
     return report(args, outcome)
+
+
+def _speed(args) -> float | None:
+    """The in-process simulated clock's pace from ``--realtime`` / ``--speed`` (None: as fast
+    as the computer allows)."""
+    speed = args.speed if args.speed is not None else (1.0 if args.realtime else None)
+    if speed is not None and (args.bench or not speed > 0):
+        raise UsageError("capillab run: --realtime/--speed pace the simulated bench: they go with --sim"
+                         if args.bench else f"capillab run: --speed must be positive, got {speed:g}")
+    return speed
 
 
 def report(args, outcome) -> int:
@@ -106,6 +116,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--yes", action="store_true", help="answer operator prompts at once")
     r.add_argument("--no-analyze", action="store_true", help="skip the analysis after the run")
     r.add_argument("--seed", type=int, help="with --sim: draw the bench's imperfect parts from this seed")
+    r.add_argument("--realtime", action="store_true",
+                   help="with --sim: run the simulated bench at the wall clock's pace (default: as fast "
+                        "as the computer allows, on simulated time)")
+    r.add_argument("--speed", type=float, metavar="X",
+                   help="with --sim: simulated seconds per wall second (e.g. 10); implies pacing")
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=cmd_run)
 

@@ -13,11 +13,11 @@ import logging
 import math
 import signal
 import threading
-import time
 import traceback
 
 import numpy as np
 
+from capillab import clock
 from capillab.analysis.events import EventKind
 from capillab.drivers.errors import ConnectionFailed, InstrumentError, InstrumentTimeout
 from capillab.drivers.interfaces import EmergencyStoppable
@@ -201,8 +201,10 @@ class RunContext:
             self.state = "paused"
             self.event(EventKind.PAUSE)
             self.protocol.hold(self)
-            while self._pause.is_set() and not self._abort.is_set():
-                self.protocol.idle(self)
+            # a pause waits on a person: the simulated clock keeps the wall clock's pace meanwhile
+            with clock.paced(1.0):
+                while self._pause.is_set() and not self._abort.is_set():
+                    self.protocol.idle(self)
             if self._abort.is_set():
                 raise RunAborted(self.abort_reason or "aborted")
             self.event(EventKind.RESUME)
@@ -212,13 +214,13 @@ class RunContext:
             self._in_pause = False
 
     def sleep(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while (left := end - time.monotonic()) > 0:
+        end = clock.now() + seconds
+        while (left := end - clock.now()) > 0:
             self.checkpoint()
-            time.sleep(min(left, 0.05))
+            clock.sleep(min(left, 0.05))
 
     def run_time(self, t_monotonic: float) -> float:
-        """A time.monotonic instant on the run clock."""
+        """An instant on capillab.clock as a time on the run clock (s since the run began)."""
         return t_monotonic - self.recorder.t0
 
     def progress(self, done: float, total: float, what: str) -> None:
@@ -227,7 +229,7 @@ class RunContext:
         from the protocol's ``plan()`` (daq/progress.py), not from the pace of the first step."""
         import sys
 
-        now = time.monotonic()
+        now = clock.now()
         if self._progress_t0 is None:
             plan = self.protocol.plan() if self.protocol is not None else None
             self._plan = plan if plan and len(plan) == int(total) else None

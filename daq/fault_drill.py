@@ -6,8 +6,9 @@ operator can rehearse with it too."""
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
+
+from capillab import clock
 
 from .session import RunRequest, execute, prepare
 
@@ -57,6 +58,6 @@ def drill(protocol: str, instrument: str, spec: str, overrides: dict, out_dir: s
         pos = run.streams["stage_position"]
         seen = pos.value[pos.time < fired - t0]
         last = seen[-1] if len(seen) else (pos.value[0] if len(pos.value) else math.nan)
-        travel = abs(stage.position(time.monotonic()) - last)
+        travel = abs(stage.position(clock.now()) - last)
     return Drill(protocol, instrument, spec, outcome.status, outcome.reason, fired, noticed,
                  travel, before, str(outcome.run_file), bench)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from capillab import clock
 from capillab.drivers.errors import InstrumentError
 from capillab.drivers.interfaces import Closeable, Identified, Stoppable
 
@@ -109,13 +110,12 @@ class Instruments:
                            deadline: float = 3.0) -> list[StopResult]:
         """A lost link: open the instrument again and stop it, within ``deadline`` s. Every
         attempt is reported through ``note(kind, detail=...)`` (the run's events)."""
-        import time
-
+        
         spec, cfg = self.bench.specs[name], self.bench.instruments[name]
-        end = time.monotonic() + deadline
+        end = clock.now() + deadline
         last = "no attempt"
         for attempt in range(1, attempts + 1):
-            if time.monotonic() > end:
+            if clock.now() > end:
                 break
             old = self.by_name.get(name)
             if isinstance(old, Closeable):
@@ -136,7 +136,7 @@ class Instruments:
                 last = f"{type(exc).__name__}: {exc}"
                 if note:
                     note("reconnect", detail=f"{name}: attempt {attempt} failed: {last}"[:230])
-                time.sleep(0.1)
+                clock.sleep(0.1)
         return [StopResult(name, spec.name, False, f"link lost, reconnect failed ({last})")]
 
     def close(self) -> None:

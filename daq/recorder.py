@@ -18,7 +18,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from capillab import __version__
+from capillab import __version__, clock
 from capillab.analysis.events import EventKind
 from capillab.analysis.runfile import (
     RunFileError,
@@ -89,8 +89,9 @@ class RunRecorder:
         self.flush_interval = flush_interval
         # a stream with no sample for this long no longer holds the flush point back
         self.hold = max(2.0 * flush_interval, 1.0)
+        # the flush cadence is about a crash losing little work: wall seconds, whatever the run's clock
         self._last_flush = time.monotonic()
-        self.t0 = time.monotonic()
+        self.t0 = clock.now()
         self.closed = False
         from .taps import Taps
 
@@ -105,7 +106,8 @@ class RunRecorder:
         f.attrs["start_time"] = _now_iso()
         f.attrs["end_time"] = ""
         f.attrs["reason"] = ""
-        f.attrs["clock"] = "monotonic seconds since start_time"
+        f.attrs["clock"] = ("simulated seconds since start_time (the in-process simulated bench's clock)"
+                            if clock.simulated() else "monotonic seconds since start_time")
         f.attrs["clock_origin_monotonic"] = self.t0
         for key, value in metadata.items():
             f.attrs[key] = value if isinstance(value, str) else json.dumps(value, default=float)
@@ -147,7 +149,7 @@ class RunRecorder:
 
     # --- writing ------------------------------------------------------------------------
     def clock(self) -> float:
-        return time.monotonic() - self.t0
+        return clock.now() - self.t0
 
     def record(self, stream: str, t: float, value: float) -> None:
         with self._lock:

@@ -32,6 +32,8 @@ class RunRequest:
     faults: dict = field(default_factory=dict)
     seed: int | None = None        # the simulated bench's imperfect parts (recorded in its truth)
     sample: dict = field(default_factory=dict)   # [sample] keys over the bench's (a campaign's levels)
+    # the in-process simulated bench's pace: None as fast as possible, 1.0 real time (--realtime)
+    speed: float | None = None
 
 
 @dataclass
@@ -98,7 +100,8 @@ def prepare(request: RunRequest) -> Prepared:
         from capillab.simulators.bench import SimulatedBench
 
         log.info("starting the simulated %s bench", proto_cls.BENCH)
-        sim_bench = SimulatedBench.start(proto_cls.BENCH, faults=request.faults or None, seed=request.seed)
+        sim_bench = SimulatedBench.start(proto_cls.BENCH, faults=request.faults or None, seed=request.seed,
+                                         in_process=True, speed=request.speed)
         raw, text = sim_bench.config, sim_bench.toml
     else:
         from .settings import load_toml as _load

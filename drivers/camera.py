@@ -3,12 +3,13 @@ Every frame carries its timestamp (time.monotonic at the grab) and the pixel siz
 calibration (m/px, None until calibrated)."""
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+
+from capillab import clock
 
 from .errors import ConnectionFailed, InstrumentError, InstrumentTimeout
 
@@ -33,11 +34,11 @@ class Camera(Protocol):
 def stream(camera, rate: float, count: int):
     """Yield ``count`` frames at ``rate`` frames/s (best effort: a slow camera sets the pace)."""
     period = 1.0 / rate
-    next_t = time.monotonic()
+    next_t = clock.now()
     for _ in range(count):
-        wait = next_t - time.monotonic()
+        wait = next_t - clock.now()
         if wait > 0:
-            time.sleep(wait)
+            clock.sleep(wait)
         yield camera.grab()
         next_t += period
 
@@ -100,7 +101,7 @@ class OpenCVCamera:
                 break
         if not self._cap.grab():
             raise InstrumentTimeout(self.name, f"no frame from {self.source!r} (end of video or camera lost)")
-        t = time.monotonic()
+        t = clock.now()
         ok, img = self._cap.retrieve()
         if not ok or img is None:
             raise InstrumentTimeout(self.name, f"frame from {self.source!r} could not be decoded")
@@ -151,7 +152,7 @@ class FolderCamera:
         if img.ndim == 3:
             img = img[..., :3].mean(axis=2)
         self._i += 1
-        return Frame(img.astype(np.float32), time.monotonic(), self.pixel_size, self._i - 1, {"file": str(f)})
+        return Frame(img.astype(np.float32), clock.now(), self.pixel_size, self._i - 1, {"file": str(f)})
 
     def identity(self) -> dict:
         return {"instrument": self.name, "kind": "folder of images", "images": len(self.files),

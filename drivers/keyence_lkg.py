@@ -202,6 +202,8 @@ def decode_fields(fields: list[str], unit: DisplayUnit) -> _Decoded:
     Each field is a sign and seven characters (digits, at most one decimal point, as many
     decimals as the display unit has), or one of +FFFFFFF, -FFFFFFF, XXXXXXXX. Anything else
     (``nan``, ``inf``, ``1e3``, a garbled byte, a wrong decimal point) is rejected."""
+    if len(fields) <= _FEW:
+        return _decode_few(fields, unit)
     arr = np.asarray(fields, dtype=str) if fields else np.zeros(0, dtype="<U8")
     status = np.full(arr.shape, "ok", dtype="<U7")
     for text, name in _SPECIAL.items():
@@ -234,6 +236,38 @@ def decode_fields(fields: list[str], unit: DisplayUnit) -> _Decoded:
                              "the display_unit setting does not match the controller")
         values[numeric] = nums.astype(float) * scale
     return _Decoded(values, status, list(fields))
+
+
+#: up to this many fields (the M0/M1/MS replies of a polled read) are decoded field by field;
+#: a storage download (AO, thousands of fields) goes through the vectorised path
+_FEW = 16
+_BODY = frozenset("0123456789.")
+
+
+def _decode_few(fields: list[str], unit: DisplayUnit) -> _Decoded:
+    """decode_fields for a handful of fields, by the same rules, without numpy's per-call cost."""
+    values, status = np.full(len(fields), np.nan), []
+    scales = unit.scales()
+    for i, text in enumerate(fields):
+        special = _SPECIAL.get(text)
+        if special is not None:
+            status.append(special)
+            continue
+        status.append("ok")
+        if len(text) != 8:
+            raise ValueError(f"value {i + 1} {text!r} is not a sign and 7 characters")
+        body = text[1:]
+        if text[0] not in "+-" or not set(body) <= _BODY or body.count(".") > 1:
+            raise ValueError(f"value {i + 1} {text!r} is not a measurement value")
+        decimals = 6 - body.index(".") if "." in body else 0
+        got = unit.step * 10.0 ** decimals
+        scale = next((sc for sc in scales if math.isclose(got, sc, rel_tol=1e-6)), None)
+        if scale is None:
+            raise ValueError(f"value {i + 1} {text!r} has {decimals} decimals, the display unit "
+                             f"{unit.describe()} does not allow it: the display_unit setting does "
+                             "not match the controller")
+        values[i] = float(text) * scale
+    return _Decoded(values, np.array(status, dtype="<U7"), list(fields))
 
 
 class KeyenceLKG:

@@ -31,7 +31,8 @@ from __future__ import annotations
 
 import math
 import re
-import time
+
+from capillab import clock
 
 from .errors import (
     NUMBER,
@@ -163,18 +164,18 @@ class SMC100:
     def reference(self) -> None:
         """OR (home search), then wait for READY from HOMING."""
         self.send("OR")
-        end = time.monotonic() + self.home_timeout
+        end = clock.now() + self.home_timeout
         while True:
             state = self._checked_state()
             if state in READY:
                 return
             if state not in HOMING:
                 raise InstrumentError(self.name, f"home search ended in state {state}", self._frame("OR"))
-            if time.monotonic() > end:
+            if clock.now() > end:
                 self.stop()
                 raise InstrumentTimeout(self.name, f"home search not done within {self.home_timeout:g} s",
                                         self._frame("OR"))
-            time.sleep(0.01)
+            clock.sleep(0.01)
 
     # --- Positioner ---------------------------------------------------------------------
     def limits(self) -> tuple[float, float]:

@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import math
 import re
-import time
+
+from capillab import clock
 
 from .errors import (
     NUMBER,
@@ -254,11 +255,11 @@ class PIGCS2:
         """``FRF``: reference move to the reference switch, then wait until ``FRF?`` is 1."""
         self.send(f"FRF {self.axis if axis is None else axis}")
         if wait:
-            deadline = time.monotonic() + timeout
+            deadline = clock.now() + timeout
             while not self.referenced(axis):
-                if time.monotonic() > deadline:
+                if clock.now() > deadline:
                     raise InstrumentTimeout(self.name, f"referencing not done after {timeout} s", b"FRF?")
-                time.sleep(0.02)
+                clock.sleep(0.02)
 
     def referenced(self, axis=None) -> bool:
         return self._flag("FRF?", axis)
@@ -344,11 +345,11 @@ class PIGCS2:
         return self._flag("ONT?", axis)
 
     def wait_on_target(self, axis=None, timeout: float = 60.0, poll: float = 0.01) -> None:
-        deadline = time.monotonic() + timeout
+        deadline = clock.now() + timeout
         while not self.on_target(axis):
-            if time.monotonic() > deadline:
+            if clock.now() > deadline:
                 raise InstrumentTimeout(self.name, f"axis not on target after {timeout} s", b"ONT?")
-            time.sleep(poll)
+            clock.sleep(poll)
 
     def set_velocity(self, velocity: float, axis=None) -> None:
         if not (math.isfinite(velocity) and velocity > 0):
@@ -382,13 +383,13 @@ class PIGCS2:
             raise CommandRejected(self.name, f"stop not confirmed: error {code}: "
                                   f"{GCS_ERRORS.get(code, 'controller error')}", raw, str(code), code)
         self._clear_pending = False
-        deadline = time.monotonic() + self.stop_settle
+        deadline = clock.now() + self.stop_settle
         while (mask := self._stop_mask(raw)) != 0:
-            if time.monotonic() > deadline:
+            if clock.now() > deadline:
                 raise InstrumentError(self.name, f"stop not confirmed: #5 still reports moving axes "
                                       f"(mask 0x{mask:X}) {self.stop_settle:g} s after STP", raw,
                                       f"{mask:X}")
-            time.sleep(0.01)
+            clock.sleep(0.01)
 
     def _stop_mask(self, raw: bytes) -> int:
         try:

@@ -12,7 +12,8 @@ referenced()/reference(). Positions are um on the wire, m at this boundary.
 from __future__ import annotations
 
 import math
-import time
+
+from capillab import clock
 
 from .errors import CommandRejected, InstrumentError, InstrumentTimeout, LimitError, ProtocolError
 from .pi_gcs import parse_flag, parse_float, parse_int
@@ -145,11 +146,11 @@ class PIGCS1:
         return self._flag("ONT?")
 
     def wait_on_target(self, timeout: float = 10.0) -> None:
-        deadline = time.monotonic() + timeout
+        deadline = clock.now() + timeout
         while not self.on_target():
-            if time.monotonic() > deadline:
+            if clock.now() > deadline:
                 raise InstrumentTimeout(self.name, f"not on target after {timeout} s", b"ONT?")
-            time.sleep(0.01)
+            clock.sleep(0.01)
 
     def set_velocity(self, velocity: float) -> None:
         """The E-816 has no velocity control (see ASSUMPTIONS): accepted, no effect."""

@@ -5,6 +5,7 @@
     serial+socket://127.0.0.1:4000              pyserial's socket:// handler
     tcp://127.0.0.1:50000                       raw TCP socket
     visa://TCPIP0::127.0.0.1::5025::SOCKET      pyvisa with the pyvisa-py backend
+    sim://stage-3                               an in-process simulated instrument (capillab.loopback)
 
 Query keys (anything else is a TransportConfigError naming the key):
 
@@ -13,15 +14,17 @@ Query keys (anything else is a TransportConfigError naming the key):
     baudrate, bytesize (5-8), parity (N/E/O/M/S), stopbits (1, 1.5, 2), rtscts, xonxoff (0/1)
                    serial only; the names and values are pyserial's ``serial.Serial`` arguments
 
-A timeout raises InstrumentTimeout; a partial reply is never returned as data.
+A timeout raises InstrumentTimeout; a partial reply is never returned as data. Every limit is
+measured on ``capillab.clock``: the wall clock on a real bench, simulated time in-process.
 """
 from __future__ import annotations
 
 import re
 import socket
-import time
 from typing import Protocol
 from urllib.parse import parse_qsl, urlparse
+
+from capillab import clock, loopback
 
 from .errors import ConnectionFailed, InstrumentTimeout
 
@@ -72,7 +75,7 @@ class _Buffered:
 
     def _wait(self, what: str, idle: float, overall: float, on_data) -> None:
         """Receive into the buffer until ``what`` holds; raise InstrumentTimeout on either limit."""
-        start = time.monotonic()
+        start = clock.now()
         end = start + overall
         last = start
         while not what():
@@ -81,7 +84,7 @@ class _Buffered:
             if chunk is None:
                 partial = bytes(self._buf)
                 self._buf.clear()
-                now = time.monotonic()
+                now = clock.now()
                 if now >= end - 1e-6 and now - last < idle:
                     why = (f"reply not complete within the overall limit of {overall:g} s "
                            f"({len(partial)} bytes received)")
@@ -89,7 +92,7 @@ class _Buffered:
                     why = f"no bytes for {idle:g} s (idle timeout; {len(partial)} bytes received)"
                 raise InstrumentTimeout(self.name, why, self.last_command, _excerpt(partial))
             if chunk:
-                last = time.monotonic()
+                last = clock.now()
                 self._buf += chunk
                 if on_data is not None:
                     on_data(chunk)
@@ -130,7 +133,7 @@ class _Buffered:
     def flush(self) -> None:
         """Discard anything already received (stale replies)."""
         self._buf.clear()
-        deadline = time.monotonic() + 0.01
+        deadline = clock.now() + 0.01
         while (chunk := self._recv(deadline)) is not None:
             if not chunk:
                 break
@@ -175,7 +178,7 @@ class TcpTransport(_Buffered):
             raise ConnectionFailed(self.name, f"connection lost: {exc}", data) from None
 
     def _recv(self, deadline: float):
-        remaining = deadline - time.monotonic()
+        remaining = deadline - clock.now()
         if remaining <= 0:
             return None
         self._sock.settimeout(remaining)
@@ -236,7 +239,7 @@ class SerialTransport(_Buffered):
         import serial
 
         while True:
-            remaining = deadline - time.monotonic()
+            remaining = deadline - clock.now()
             if remaining <= 0:
                 return None
             try:     # setting the timeout reconfigures the port: a hung-up pty fails here too
@@ -249,6 +252,46 @@ class SerialTransport(_Buffered):
 
     def close(self) -> None:
         self._port.close()
+
+
+class LoopbackTransport(_Buffered):
+    """An in-process simulated instrument (``sim://NAME``, capillab.loopback): the same bytes
+    as over a pty or a socket, each reply arriving at its time on the clock."""
+
+    def __init__(self, target: str, timeout: float = 1.0, name: str = "sim",
+                 idle_timeout: float | None = None):
+        timeout, idle = _limits(name, timeout, idle_timeout)
+        super().__init__(name, timeout)
+        self.idle_timeout = idle
+        try:
+            self._link = loopback.connect(target)
+        except loopback.LinkClosed as exc:
+            raise ConnectionFailed(self.name, str(exc)) from None
+
+    def write(self, data: bytes) -> None:
+        self.last_command = data
+        try:
+            self._link.write(data)
+        except loopback.LinkClosed as exc:
+            raise ConnectionFailed(self.name, f"connection lost: {exc}", data) from None
+
+    def _recv(self, deadline: float):
+        try:
+            return self._link.read(deadline)
+        except loopback.LinkClosed as exc:
+            raise ConnectionFailed(self.name, f"connection closed by the instrument ({exc})",
+                                   self.last_command, bytes(self._buf)) from None
+
+    def flush(self) -> None:
+        """Discard what has arrived by now (nothing is in flight on an in-process link but
+        what the clock has not reached)."""
+        self._buf.clear()
+        while (chunk := self._recv(clock.now())) is not None:
+            if not chunk:
+                break
+
+    def close(self) -> None:
+        self._link.close()
 
 
 class VisaTransport(_Buffered):
@@ -279,7 +322,7 @@ class VisaTransport(_Buffered):
     def _recv(self, deadline: float):
         import pyvisa
 
-        while time.monotonic() < deadline:
+        while clock.now() < deadline:
             try:
                 return self._res.read_bytes(1, break_on_termchar=False)
             except pyvisa.errors.VisaIOError as exc:
@@ -385,6 +428,8 @@ def parse_url(url: str) -> dict:
         out["target"] = f"socket://{parsed.netloc}"
     elif scheme == "visa":
         out["target"] = url[len("visa://"):].split("?", 1)[0]
+    elif scheme == "sim":
+        out["target"] = parsed.netloc + parsed.path
     else:
         out["target"] = None
     return out
@@ -411,5 +456,7 @@ def open_transport(url: str, name: str = "", timeout: float = 1.0,
         return SerialTransport(p["target"], timeout, name, idle_timeout=idle_timeout)
     if scheme == "visa":
         return VisaTransport(p["target"], timeout, name, idle_timeout=idle_timeout)
+    if scheme == "sim":
+        return LoopbackTransport(p["target"], timeout, name, idle_timeout=idle_timeout)
     raise ConnectionFailed(name, f"unknown transport scheme {scheme!r} in {url!r} "
-                           "(serial, serial+socket, tcp, visa)")
+                           "(serial, serial+socket, tcp, visa, sim)")

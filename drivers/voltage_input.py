@@ -11,17 +11,18 @@ ASSUMPTIONS (facts the public material leaves open; each is a setting, overridab
 | 34461A line frequency for timeouts | 50 Hz (the slower, so the longer time) | ScpiDmm reading time | the DMM detects the line itself (Truevolt guide, NPLC); ``line_frequency=`` |
 | 34461A autozero cost | one extra zero measurement per reading (x2) | ScpiDmm reading time | Truevolt guide p. 223 (ZERO:AUTO ON: "measures the offset following each measurement") |
 | 34461A reading overhead | 5 ms per reading + 1 s transfer margin | ScpiDmm timeout | none published here; ``overhead=`` |
-| NI first-sample time | time.monotonic() just after ``task.start()`` | NIDaqVoltageInput Block.t0 | start-trigger latency is device specific |
+| NI first-sample time | clock.now() just after ``task.start()`` | NIDaqVoltageInput Block.t0 | start-trigger latency is device specific |
 """
 from __future__ import annotations
 
 import logging
 import math
-import time
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+
+from capillab import clock
 
 from .errors import (
     CommandRejected,
@@ -208,7 +209,7 @@ class NIDaqVoltageInput:
         self.requested_rate, self.rate = float(rate), actual
         self._block, self._count, self._last = int(block_size), 0, None
         self.task.start()
-        self._t_start = time.monotonic()
+        self._t_start = clock.now()
         self._streaming = True
 
     def _lost_samples(self):

@@ -33,10 +33,9 @@ ASSUMPTIONS
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
+from capillab import clock
 from capillab.analysis import acoustic
 from capillab.daq.errors import ConfigError, RunFailed
 from capillab.daq.settings import Setting
@@ -111,8 +110,8 @@ class AcousticWire(Protocol):
         timeout."""
         n, tol = self.s["settle_frames"], self.s["settle_tolerance"]
         seen: list[float] = []
-        end = time.monotonic() + self.s["settle_timeout"]
-        while time.monotonic() < end:
+        end = clock.now() + self.s["settle_timeout"]
+        while clock.now() < end:
             frame = camera.grab()
             z, _ = acoustic.track_sphere(frame.image, frame.pixel_size)
             if not np.isfinite(z):
@@ -121,7 +120,7 @@ class AcousticWire(Protocol):
             if len(seen) >= n and max(seen[-n:]) - min(seen[-n:]) <= tol:
                 return float(np.mean(seen[-n:])), frame
             ctx.checkpoint()
-            time.sleep(0.005)
+            clock.sleep(0.005)
         return None, None
 
     def _pressure(self, ctx, daq, mic) -> tuple[float, float]:

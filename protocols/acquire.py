@@ -1,11 +1,11 @@
 """Block acquisition shared by the protocols that read a buffered VoltageInput."""
 from __future__ import annotations
 
-import time
 from contextlib import closing, contextmanager
 
 import numpy as np
 
+from capillab import clock
 from capillab.daq.errors import RunFailed
 
 
@@ -28,9 +28,9 @@ def blocks(ctx, daq, rate: float, total: int, block: int):
     shape (channels, n)) that ends after exactly ``total`` samples, with a checkpoint after
     every block; the input is stopped however the loop ends."""
     def gen():
-        t_call = time.monotonic()
+        t_call = clock.now()
         daq.start(rate, block)
-        t_started = time.monotonic()
+        t_started = clock.now()
         got = 0
         expected = None
         try:

@@ -4,7 +4,7 @@
 are), ``idle`` (keep recording) and ``resume``."""
 from __future__ import annotations
 
-import time
+from capillab import clock
 
 
 class Protocol:
@@ -34,7 +34,7 @@ class Protocol:
         return None
 
     def idle(self, ctx) -> None:
-        time.sleep(0.02)
+        clock.sleep(0.02)
 
     def resume(self, ctx) -> None:
         return None

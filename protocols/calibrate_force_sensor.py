@@ -27,10 +27,9 @@ analysis take.
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
+from capillab import clock
 from capillab.analysis import lateral_fit, sensor_dynamics
 from capillab.daq.errors import ConfigError, RunFailed
 from capillab.daq.settings import Setting
@@ -115,7 +114,7 @@ class CalibrateForceSensor(Protocol):
                 # a period after the last one: a reader behind the input (a loaded host) reads
                 # blocks faster than real time and must not pile the loads up
                 if count % 2 == 0 and done < n_steps:
-                    now = time.monotonic()
+                    now = clock.now()
                     at = max(now + 0.25 * period, next_at or 0.0)
                     ctx.event("pluck", done, "load and release", value=self.s["force"], units="N")
                     ctx.prompt(f"load the tip with {self.s['force'] * 1e3:g} mN and release it",

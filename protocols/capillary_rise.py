@@ -14,8 +14,8 @@ events with their units; the analysis is analysis.rise_fit.
 from __future__ import annotations
 
 import math
-import time
 
+from capillab import clock
 from capillab.analysis import rise_fit
 from capillab.analysis.events import EventKind
 from capillab.analysis.image import tube
@@ -142,12 +142,12 @@ class CapillaryRise(Protocol):
             if i % 10 == 0 and arrived is None:
                 ctx.record("stage_position", ctx.clock(), stage.position())
                 if stage.on_target():
-                    arrived = time.monotonic()
+                    arrived = clock.now()
 
     def _rise(self, ctx, cam, geom, bath, pixel, t_contact) -> None:
         s = self.s
         times, heights = [], []
-        t_end = time.monotonic() + s["max_duration"] + 5.0      # a wall-clock guard on top of the frame clock
+        t_end = clock.now() + s["max_duration"] + 5.0      # a wall-clock guard on top of the frame clock
         while True:
             ctx.checkpoint()
             f = cam.grab()
@@ -156,7 +156,7 @@ class CapillaryRise(Protocol):
             times.append(t)
             heights.append(h)
             since = t - t_contact
-            if since >= s["max_duration"] or time.monotonic() > t_end:
+            if since >= s["max_duration"] or clock.now() > t_end:
                 ctx.event("time-limit", detail="height not steady", t=t, value=since, units="s")
                 return
             if since >= max(s["min_record"], s["settle_time"]):

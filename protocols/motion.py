@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 
+from capillab import clock
 from capillab.drivers.errors import InstrumentError
 from capillab.drivers.interfaces import Positioner, Referenceable, Servoed, TravelLimited
 
@@ -43,17 +44,16 @@ def prepare_stage(ctx, stage: Positioner, what: str = "the stage", positions: di
 def wait_on_target(ctx, stage: Positioner, timeout: float = 120.0, poll: float = 0.01) -> None:
     """Wait for a short move to end, with checkpoints (pause, abort); a move that never ends is
     a failure, not a hang."""
-    import time
-
+    
     from capillab.daq.errors import RunFailed
 
-    end = time.monotonic() + timeout
+    end = clock.now() + timeout
     while not stage.on_target():
-        if time.monotonic() > end:
+        if clock.now() > end:
             stage.halt()
             raise RunFailed(f"the stage did not reach its target within {timeout:g} s")
         ctx.checkpoint()
-        time.sleep(poll)
+        clock.sleep(poll)
 
 
 @contextlib.contextmanager

@@ -18,10 +18,9 @@ and said so in the results.
 """
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
+from capillab import clock
 from capillab.analysis import nano
 from capillab.analysis.events import EventKind
 from capillab.daq.errors import ConfigError, RunFailed
@@ -100,9 +99,9 @@ class AfmPullOff(Protocol):
         target when one is given); None on a stable reading off the target."""
         s = self.s
         tol, window = s["humidity_tolerance"], s["stable_time"]
-        end = time.monotonic() + s["humidity_timeout"]
+        end = clock.now() + s["humidity_timeout"]
         hist: list[tuple[float, float]] = []
-        while time.monotonic() < end:
+        while clock.now() < end:
             hist.append(self._read_rh(ctx, hygrometer))
             t_now = hist[-1][0]
             recent = [rh for t, rh in hist if t >= t_now - window]

@@ -43,12 +43,13 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 import zlib
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.special import eval_legendre, spherical_jn, spherical_yn
+
+from capillab import clock as _clock
 
 from .faults import FaultableInstrument, frame_faults, spoil_frame
 
@@ -170,7 +171,7 @@ class AcousticWorld:
         self.field_on = True               # the amplifier's power (operator actions levitator-on/off)
         self._p = self.drive_pressure()
         self._lock = threading.Lock()
-        self._t_wall = time.monotonic()
+        self._t_wall = _clock.now()
         self.z = self.base(self._t_wall)
         self.v = 0.0
         self._settle_static()
@@ -271,7 +272,7 @@ class AcousticWorld:
         (``Axis.position(t)``, which keeps the plan before a new move for the instants before it
         was commanded: the span usually starts before the protocol's next step)."""
         with self._lock:
-            now = time.monotonic() if now is None else now
+            now = _clock.now() if now is None else now
             span = now - self._t_wall
             if span <= 0:
                 return
@@ -337,7 +338,7 @@ class SphereCamera(FaultableInstrument):
         from .camera_sim import _Frame
 
         hits = frame_faults(self.faults, self.name)
-        t = time.monotonic()
+        t = _clock.now()
         self.world.advance(t)
         z = self.world.z
         bg, dark = 200.0, 20.0

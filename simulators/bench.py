@@ -9,11 +9,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from capillab.clock import SimulatedClock
+from capillab.clock import install as install_clock
+from capillab.clock import uninstall as uninstall_clock
+
 from .faults import BenchFaults
 from .keyence_sim import KeyenceLKGSim
 from .physics_parts import Parts
 from .pi_sim import PIGCSSim
-from .server import PtyServer, TcpServer
+from .server import PtyServer, TcpServer, serve_serial, serve_tcp
 from .world import PullOffWorld, PullOffWorldConfig
 
 BENCHES = {
@@ -99,9 +103,13 @@ class SimulatedBench(BenchFaults):
     def toml(self) -> str:
         return to_toml(self.config)
 
+    clock = None             # the in-process bench's SimulatedClock (capillab.clock), or None
+
     def stop(self) -> None:
         for s in self.servers:
             s.stop()
+        if self.clock is not None:
+            uninstall_clock(self.clock)
 
     def act(self, action: str, **params) -> None:
         """An operator action performed by the world (release the shuttle, hang a mass...)."""
@@ -113,12 +121,31 @@ class SimulatedBench(BenchFaults):
     @classmethod
     def start(cls, name: str, listen: str | None = None, world_config: dict | None = None,
               host: str = "127.0.0.1", faults: dict | None = None,
-              seed: int | None = None) -> "SimulatedBench":
+              seed: int | None = None, in_process: bool = False,
+              speed: float | None = None) -> "SimulatedBench":
         """``faults``: the bench's ``[faults]`` table, instrument name -> spec or list of
         specs (simulators/faults.py), e.g. ``{"stage": "close@after=20:POS\\?"}``. ``seed``
         draws the bench's imperfect parts (simulators.physics_parts); recorded in the world's
-        truth."""
-        bench = cls._build(name, listen, world_config, host, seed)
+        truth.
+
+        ``in_process``: the bench of ``--sim``. Its instruments are served on in-process links
+        (``sim://``) and the bench brings its own simulated clock, installed as the process's
+        clock (capillab.clock) until ``stop()``: the worlds, the instruments' replies, the
+        drivers' timeouts and the run all read it. ``speed`` paces it to the wall clock (None:
+        as fast as possible). Without ``in_process`` the bench is served on ptys and TCP on
+        the wall clock (``capillab sim serve``)."""
+        sim_clock = None
+        if in_process:
+            sim_clock = SimulatedClock(speed=speed)
+            install_clock(sim_clock)
+            host = None
+        try:
+            bench = cls._build(name, listen, world_config, host, seed)
+        except BaseException:
+            if sim_clock is not None:
+                uninstall_clock(sim_clock)
+            raise
+        bench.clock = sim_clock
         if faults:
             try:
                 bench.set_faults(faults)
@@ -161,7 +188,7 @@ class SimulatedBench(BenchFaults):
         if name == "pull-off":
             return cls._pull_off(world, host, parts)
         if name == "stream":
-            return cls._stream(world)
+            return cls._stream(world, host)
         if name in INSTRUMENTS:
             return cls._single(world, name, listen, host)
         raise KeyError(name)
@@ -169,10 +196,9 @@ class SimulatedBench(BenchFaults):
     @classmethod
     def _pull_off(cls, world, host, parts):
         cfg = world.cfg
-        lkg = PtyServer(KeyenceLKGSim(world))
-        coarse = TcpServer(PIGCSSim(world, world.stage, "C-863", reference_position=cfg.stage_start),
-                           host=host)
-        fine = TcpServer(PIGCSSim(world, world.fine, "E-709"), host=host)
+        lkg = serve_serial(KeyenceLKGSim(world), host)
+        coarse = serve_tcp(PIGCSSim(world, world.stage, "C-863", reference_position=cfg.stage_start), host)
+        fine = serve_tcp(PIGCSSim(world, world.fine, "E-709"), host)
         config = {
             "bench": {"name": "pull-off", "simulated": True},
             "instruments": {
@@ -230,10 +256,10 @@ class SimulatedBench(BenchFaults):
         _stage_imperfections(parts, world.stage, "stage", screw=False)
         world.truth["parts"] = dict(parts.drawn)
         ai = SimulatedVoltageInput(world.channels(), name="daq")
-        stage = TcpServer(PIGCSSim(world, world.stage, "E-709"), host=host)
-        hmt = PushPtyServer(HMT330Sim(box))
-        dry = PtyServer(AlicatSim(box, "dry", "A"))
-        wet = PtyServer(AlicatSim(box, "wet", "B"))
+        stage = serve_tcp(PIGCSSim(world, world.stage, "E-709"), host)
+        hmt = serve_serial(HMT330Sim(box), host, baudrate=4800, poll=PushPtyServer.poll)
+        dry = serve_serial(AlicatSim(box, "dry", "A"), host, baudrate=19200)
+        wet = serve_serial(AlicatSim(box, "wet", "B"), host, baudrate=19200)
         slpm = 1e-3 / 60.0
         config = {
             "bench": {"name": "afm", "simulated": True},
@@ -303,8 +329,7 @@ class SimulatedBench(BenchFaults):
         }, name="daq")
         _stage_imperfections(parts, world.stage, "shift_stage", screw=True)
         world.truth.update(parts.truth())
-        stage = TcpServer(PIGCSSim(world, world.stage, "C-863", reference_position=world.cfg.stage_origin),
-                          host=host)
+        stage = serve_tcp(PIGCSSim(world, world.stage, "C-863", reference_position=world.cfg.stage_origin), host)
         cfg = world.cfg
         config = {
             "bench": {"name": "lateral-dry" if dry else "lateral", "simulated": True},
@@ -335,9 +360,8 @@ class SimulatedBench(BenchFaults):
         world = AcousticWorld(cfg, axis, seed=parts.seed, generator=gen)
         plumb = 4e-3
         world.base_sensor_zero = plumb + world.base_offset         # the LC-2440 mounted mid-range there
-        smc = PtyServer(NewportSMC100Sim(axis))
-        smc.url = smc.url.replace("baudrate=115200", "baudrate=57600")      # the SMC100's factory rate
-        fgen = TcpServer(gen, host=host)
+        smc = serve_serial(NewportSMC100Sim(axis), host, baudrate=57600)      # the SMC100's factory rate
+        fgen = serve_tcp(gen, host)
         nominal_pixel = 25e-6
         camera = SphereCamera(world, nominal_pixel, parts.draw("pixel_size", nominal_pixel))
         ai = SimulatedVoltageInput({"mic": world.microphone_volts, "base": world.base_sensor_volts}, name="daq")
@@ -381,8 +405,7 @@ class SimulatedBench(BenchFaults):
         nominal_pixel, nominal_period = 40e-6, 2e-3
         camera = RiseCamera(world, parts.draw("pixel_size", nominal_pixel), nominal_pixel,
                             _draw(parts, "frame_period", nominal_period, 5e-5))
-        stage = TcpServer(PIGCSSim(world, world.stage, "C-863", reference_position=world.cfg.stage_start),
-                          host=host)
+        stage = serve_tcp(PIGCSSim(world, world.stage, "C-863", reference_position=world.cfg.stage_start), host)
         cfg = world.cfg
         config = {
             "bench": {"name": "capillary-rise", "simulated": True},
@@ -418,8 +441,8 @@ class SimulatedBench(BenchFaults):
         axis_x = Axis(start_x, 1e-3, 1.0, 0.0, 25e-3, referenced=True)
         world = ShockWorld(cfg, axis_z, axis_x, seed=parts.seed)
         ai = SimulatedVoltageInput({"z": world.volts_z, "x": world.volts_x}, name="daq")
-        sz = TcpServer(PIGCSSim(world, axis_z, "C-863", reference_position=start_z), host=host)
-        sx = TcpServer(PIGCSSim(world, axis_x, "C-863", reference_position=start_x), host=host)
+        sz = serve_tcp(PIGCSSim(world, axis_z, "C-863", reference_position=start_z), host)
+        sx = serve_tcp(PIGCSSim(world, axis_x, "C-863", reference_position=start_x), host)
         config = {
             "bench": {"name": name, "simulated": True},
             "instruments": {
@@ -460,8 +483,7 @@ class SimulatedBench(BenchFaults):
             protocol = {"start": world.start, "surface": world.surface, "immersion": 1.1e-3,
                         "immersion_speed": 2e-3, "dwell": 0.05, "settle": 0.05, "dips": 3}
             liquid = "L23"
-        stage = TcpServer(PIGCSSim(world, world.stage, "C-863", reference_position=world.stage.position(0.0)),
-                          host=host)
+        stage = serve_tcp(PIGCSSim(world, world.stage, "C-863", reference_position=world.stage.position(0.0)), host)
         config = {
             "bench": {"name": name, "simulated": True},
             "instruments": {
@@ -497,7 +519,7 @@ class SimulatedBench(BenchFaults):
             "force": _ft_s270_channel(parts, world.bottom_force, lambda: holder["ai"].rate or 1e3, rng),
         }, name="daq")
         holder["ai"] = ai
-        server = TcpServer(gen, host=host)
+        server = serve_tcp(gen, host)
         cfg = world.cfg
         config = {
             "bench": {"name": "harmonic", "simulated": True},
@@ -555,7 +577,7 @@ class SimulatedBench(BenchFaults):
         return cls(world, [], config, {"daq": ai})
 
     @classmethod
-    def _stream(cls, world):
+    def _stream(cls, world, host):
 
         from .daq_sim import SimulatedVoltageInput, force_sensor_channel, sine_channel
 
@@ -571,7 +593,7 @@ class SimulatedBench(BenchFaults):
             "ai1": force_sensor_channel(force_at, 2.5e3, 2.5, lambda: holder["ai"].rate or 1000.0, rng),
         }, name="daq")
         holder["ai"] = ai
-        lkg = PtyServer(KeyenceLKGSim(world))
+        lkg = serve_serial(KeyenceLKGSim(world), host)
         config = {"bench": {"name": "stream", "simulated": True},
                   "instruments": {"daq": {"driver": "simulated-ai", "channels": "ai0,ai1"},
                                   "lkg": {"driver": "keyence-lkg3000", "url": lkg.url},

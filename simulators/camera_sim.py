@@ -12,9 +12,9 @@ garbage; ``drop`` loses a frame (the index skips one); ``slow`` / ``delay`` retu
 ``close`` raises ConnectionError on every grab."""
 from __future__ import annotations
 
-import time
-
 import numpy as np
+
+from capillab import clock as _clock
 
 from . import render as synth
 from .faults import FaultableInstrument, frame_faults, spoil_frame
@@ -66,7 +66,7 @@ class SimulatedCamera(FaultableInstrument):
         noisy = img + (self.rng.standard_normal(img.shape, dtype=np.float32) * np.float32(sigma))
         spoil_frame(noisy, hits, self.rng)
         self._n += 1
-        return _Frame(noisy, time.monotonic(), self.pixel_size, self._n - 1, {"view": self.view, "truth": truth})
+        return _Frame(noisy, _clock.now(), self.pixel_size, self._n - 1, {"view": self.view, "truth": truth})
 
     def set_view(self, view: str) -> None:
         if view not in ("wet", "dry", "gauge"):

@@ -16,9 +16,10 @@ at the next read; ``stall`` waits the timeout (or ``by``) and raises TimeoutErro
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
+
+from capillab import clock as _clock
 
 from .faults import FaultableInstrument
 
@@ -37,14 +38,14 @@ class SimulatedVoltageInput(FaultableInstrument):
         self.faults = None
 
     def read(self) -> np.ndarray:
-        t = np.array([time.monotonic()])
+        t = np.array([_clock.now()])
         return np.array([f(t)[0] for f in self._funcs])
 
     def start(self, rate: float, block_size: int) -> None:
         if not (0 < rate <= 1e6):
             raise ValueError(f"{self.name}: rate must lie in (0, 1 MS/s], got {rate}")
         self.rate, self._block, self._count = float(rate), int(block_size), 0
-        self._t_start = time.monotonic()
+        self._t_start = _clock.now()
 
     def read_block(self, timeout: float = 5.0) -> "object":
         if self.rate is None:
@@ -55,20 +56,20 @@ class SimulatedVoltageInput(FaultableInstrument):
             raise ConnectionError(f"{self.name}: device lost (simulated fault {kinds['close'].text})")
         if "stall" in kinds:
             by = kinds["stall"].by
-            time.sleep(min(timeout, by) if by is not None else timeout)
+            _clock.sleep(min(timeout, by) if by is not None else timeout)
             raise TimeoutError(f"{self.name}: no block within {timeout} s (simulated fault {kinds['stall'].text})")
         extra = sum(self.faults.slow_delay(kinds[k]) for k in ("slow", "delay") if k in kinds)
         if "drop" in kinds:
             self._count += self._block
         t0 = self._t_start + self._count / self.rate
         ready = t0 + self._block / self.rate
-        wait = ready - time.monotonic() + extra
+        wait = ready - _clock.now() + extra
         if wait > timeout:
             if extra:
-                time.sleep(max(0.0, timeout))
+                _clock.sleep(max(0.0, timeout))
             raise TimeoutError(f"{self.name}: next block not ready within {timeout} s")
         if wait > 0:
-            time.sleep(wait)
+            _clock.sleep(wait)
         t = t0 + np.arange(self._block) / self.rate
         data = np.vstack([f(t) for f in self._funcs])
         for kind, spec in kinds.items():

@@ -58,10 +58,11 @@ import logging
 import random
 import re
 import threading
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from capillab import clock as _clock
 
 log = logging.getLogger("capillab.simulators.faults")
 
@@ -174,7 +175,7 @@ def as_specs(value) -> list[FaultSpec]:
 
 @dataclass
 class FaultEvent:
-    """One firing: the monotonic time, the seconds on the fault clock, the request it hit."""
+    """One firing: the clock time (capillab.clock), the seconds on the fault clock, the request it hit."""
     kind: str
     spec: str
     t: float
@@ -205,7 +206,7 @@ class FaultInjector:
     """The armed faults of one instrument. Thread-safe; ``fired`` is the log of firings."""
 
     def __init__(self, specs, name: str = "instrument", out_of_range=DEFAULT_OUT_OF_RANGE,
-                 seed: int = 11, clock=time.monotonic):
+                 seed: int = 11, clock=_clock.now):
         self.name = name
         self.specs = as_specs(list(specs))
         self.out_of_range = out_of_range
@@ -229,7 +230,7 @@ class FaultInjector:
         return self.fired_at(kind) is not None
 
     def fired_at(self, kind: str | None = None) -> float | None:
-        """time.monotonic of the first firing (of ``kind``), or None."""
+        """The clock time (capillab.clock) of the first firing (of ``kind``), or None."""
         with self._lock:
             for e in self.fired:
                 if kind is None or e.kind == kind:
@@ -442,7 +443,7 @@ def frame_faults(faults, name: str, tag: str = "grab", sleep=None) -> dict:
     (default FRAME_STALL) and raises TimeoutError (both on every read from then on, see
     FaultInjector.check); ``slow`` / ``delay`` wait. Returns the hits by kind: the caller loses
     a frame on ``drop`` and passes the image to ``spoil_frame`` for the image kinds."""
-    sleep = time.sleep if sleep is None else sleep
+    sleep = _clock.sleep if sleep is None else sleep
     hits = {s.kind: s for s in faults.check(tag)} if faults is not None else {}
     if "close" in hits:
         raise ConnectionError(f"{name}: camera lost (simulated fault {hits['close'].text})")

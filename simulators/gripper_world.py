@@ -21,10 +21,10 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 
 import numpy as np
 
+from capillab import clock as _clock
 from capillab.analysis import liquids
 
 from . import gripper_physics as gp
@@ -56,7 +56,7 @@ class TrackedAxis(Axis):
 class _World:
     liquid_default = "water"
 
-    def __init__(self, seed: int, clock=time.monotonic):
+    def __init__(self, seed: int, clock=_clock.now):
         self.seed, self.clock = seed, clock
         self.t0 = clock()
         self.t = 0.0
@@ -87,7 +87,7 @@ class HysteresisWorld(_World):
     """Stage position z: the gripper face is ``z - substrate`` above the substrate."""
 
     def __init__(self, seed: int, substrate: float = 10.0e-3, start_gap: float = 150e-6,
-                 volume: float = 8e-12, clock=time.monotonic):
+                 volume: float = 8e-12, clock=_clock.now):
         super().__init__(seed, clock)
         self.substrate, self.volume = substrate, volume
         self.stage = TrackedAxis(substrate + start_gap + 0.3e-3, 1e-3, 10e-3, 0.0, 25e-3, referenced=False,
@@ -134,7 +134,7 @@ class FeedingWorld(_World):
 
     liquid_default = "L23"
 
-    def __init__(self, seed: int, surface: float = 10.0e-3, start: float = 10.5e-3, clock=time.monotonic):
+    def __init__(self, seed: int, surface: float = 10.0e-3, start: float = 10.5e-3, clock=_clock.now):
         super().__init__(seed, clock)
         self.surface, self.start = surface, start
         self.stage = TrackedAxis(start, 1e-3, 20e-3, 0.0, 25e-3, referenced=False, hook=self._follow)
@@ -257,7 +257,7 @@ class GripperCamera(FaultableInstrument):
         out = img + self.rng.standard_normal(img.shape, dtype=np.float32) * np.float32(0.01 * 180.0)
         spoil_frame(out, hits, self.rng)
         self._n += 1
-        return _Frame(out, time.monotonic(), self.pixel_size, self._n - 1, {"truth": truth})
+        return _Frame(out, _clock.now(), self.pixel_size, self._n - 1, {"truth": truth})
 
     def identity(self) -> dict:
         return {"instrument": self.name, "kind": "simulated back-lit side camera (gripper)",

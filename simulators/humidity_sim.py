@@ -30,10 +30,11 @@ from __future__ import annotations
 import math
 import re
 import threading
-import time
 from dataclasses import dataclass
 
 import numpy as np
+
+from capillab import clock as _clock
 
 from .server import PtyServer
 
@@ -55,7 +56,7 @@ class BoxConfig:
 
 
 class EnvironmentBox:
-    def __init__(self, config: BoxConfig | None = None, clock=time.monotonic, seed: int = 7):
+    def __init__(self, config: BoxConfig | None = None, clock=_clock.now, seed: int = 7):
         self.cfg = cfg = config or BoxConfig()
         self.clock = clock
         self.lock = threading.RLock()
@@ -182,7 +183,7 @@ class HMT330Sim:
             return b""
         if word == "R":
             self.running = True
-            self._next = time.monotonic() + self.interval
+            self._next = _clock.now() + self.interval
             return self._output()
         if word == "SEND":
             return self._output()
@@ -225,7 +226,7 @@ class HMT330Sim:
     def tick(self) -> bytes:
         """Continuous output (``R``) due now, if any."""
         with self.lock:
-            if not self.running or time.monotonic() < self._next:
+            if not self.running or _clock.now() < self._next:
                 return b""
             self._next += self.interval
             return self._output()
@@ -244,18 +245,18 @@ class AlicatSim:
         self.gas, self.lag = gas, lag
         self.setpoint = 0.0
         self.hold = False
-        self._flow0, self._t_set = 0.0, time.monotonic()
+        self._flow0, self._t_set = 0.0, _clock.now()
         self._buf = b""
         self.rng = np.random.default_rng(seed)
         self.commands: list[str] = []
 
     def _flow(self) -> float:
         target = 0.0 if self.hold else self.setpoint
-        w = math.exp(-(time.monotonic() - self._t_set) / self.lag)
+        w = math.exp(-(_clock.now() - self._t_set) / self.lag)
         return target + (self._flow0 - target) * w
 
     def _retarget(self) -> None:
-        self._flow0, self._t_set = self._flow(), time.monotonic()
+        self._flow0, self._t_set = self._flow(), _clock.now()
 
     def frame(self) -> bytes:
         mass = max(self._flow() + self.rng.normal(0.0, 2e-4 * self.full_scale), 0.0)

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import math
 import re
-import time
 
 import numpy as np
 
@@ -49,6 +48,8 @@ STORE_EVERY = [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000]
 ERR = {"lkg3000": {"command": "00", "status": "01", "count": "21", "param": "22"},
        "lkg5000": {"command": "50", "status": "51", "count": "61", "param": "62"}}
 _SET_VALUE = re.compile(r"[+-]\d{6}")
+
+from capillab import clock as _clock
 
 
 class _Err(Exception):
@@ -187,7 +188,7 @@ class KeyenceLKGSim:
         if head in ("R0", "Q0"):
             self._count(f, 1)
             if head == "R0" and self.mode == "Q0" and self.r0_delay:
-                time.sleep(self.r0_delay)       # the LK-G5000 restarts measuring
+                _clock.sleep(self.r0_delay)       # the LK-G5000 restarts measuring
             self.mode = head
             return head
         if head in ("SW", "SR"):

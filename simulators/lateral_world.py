@@ -18,12 +18,12 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm
 
+from capillab import clock as _clock
 from capillab.analysis import liquids
 
 from . import physics_lateral
@@ -46,7 +46,7 @@ class LateralWorldConfig:
 
 
 class LateralWorld:
-    def __init__(self, cfg: LateralWorldConfig | None = None, clock=time.monotonic):
+    def __init__(self, cfg: LateralWorldConfig | None = None, clock=_clock.now):
         self.cfg = cfg = cfg or LateralWorldConfig()
         self.clock = clock
         self.t0 = clock()

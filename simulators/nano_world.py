@@ -41,13 +41,13 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm
 from scipy.optimize import brentq
 
+from capillab import clock as _clock
 from capillab.analysis import liquids
 
 from .kinematics import Axis
@@ -100,7 +100,7 @@ def _first_mode():
 
 
 class NanoWorld:
-    def __init__(self, config: NanoWorldConfig | None = None, box=None, clock=time.monotonic):
+    def __init__(self, config: NanoWorldConfig | None = None, box=None, clock=_clock.now):
         self.cfg = cfg = config or NanoWorldConfig()
         self.box = box
         self.clock = clock

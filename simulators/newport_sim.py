@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import math
 import re
-import time
+
+from capillab import clock as _clock
 
 from .kinematics import Axis
 
@@ -77,7 +78,7 @@ class NewportSMC100Sim:
 
     # --- state --------------------------------------------------------------------------
     def _t(self) -> float:
-        return time.monotonic()
+        return _clock.now()
 
     def _update(self) -> None:
         t = self._t()

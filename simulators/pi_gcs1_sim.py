@@ -21,7 +21,6 @@ from the driver.
 from __future__ import annotations
 
 import re
-import time
 
 import numpy as np
 
@@ -29,12 +28,14 @@ _NUM = r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?"
 _SET = re.compile(rf"^([A-Za-z])\s*({_NUM})$")
 _QUERIES = ("POS?", "MOV?", "ONT?", "SVO?", "SVA?", "VOL?", "OVF?")
 
+from capillab import clock as _clock
+
 
 class PIE816Sim:
     IDN = "Physik Instrumente, PI-E816 Digital Piezo Controller, DSP V3.11, MCU V5"
 
     def __init__(self, world=None, travel_um=(0.0, 100.0), um_per_volt=1.0, settle=0.005,
-                 voltage_range=(-20.0, 120.0), seed=11, clock=time.monotonic, axis="A"):
+                 voltage_range=(-20.0, 120.0), seed=11, clock=_clock.now, axis="A"):
         self.world = world
         self.travel = travel_um
         self.k = um_per_volt

@@ -31,9 +31,10 @@ frame), ``garble`` (a 16-row band, ``repeat``: the frame).
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
+
+from capillab import clock as _clock
 
 from .camera_sim import _Frame
 from .faults import FaultableInstrument, frame_faults, spoil_frame
@@ -154,7 +155,7 @@ class RiseCamera(FaultableInstrument):
 
     def grab(self):
         hits = frame_faults(self.faults, self.name)
-        now = time.monotonic()
+        now = _clock.now()
         newest = int(math.floor((now - self.t0 - self.exposure) / self.period))
         if self._next == 0:                  # acquisition starts with the first grab
             self._next = max(newest, 0)
@@ -165,7 +166,7 @@ class RiseCamera(FaultableInstrument):
         self.lag = max(now - (self.t0 + k * self.period), 0.0)
         ready = self.t0 + k * self.period + self.exposure
         if ready > now:
-            time.sleep(ready - now)
+            _clock.sleep(ready - now)
         self._next = k + 1
         t_world = k * self.period
         img, truth = self.frame_at(t_world)

@@ -38,12 +38,12 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 import zlib
 from dataclasses import dataclass
 
 import numpy as np
 
+from capillab import clock as _clock
 from capillab.analysis import liquids
 
 from .kinematics import Axis
@@ -168,7 +168,7 @@ def _draw(parts, name: str, nominal: float, spread: float) -> float:
 
 
 class RiseWorld:
-    def __init__(self, cfg: RiseWorldConfig, parts, clock=time.monotonic):
+    def __init__(self, cfg: RiseWorldConfig, parts, clock=_clock.now):
         self.cfg = cfg
         self.clock = clock
         self.t0 = clock()

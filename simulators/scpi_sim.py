@@ -10,7 +10,6 @@ case-insensitive headers in short or long form, ';'-separated commands, a real e
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
@@ -19,6 +18,8 @@ ERRORS = {-100: "Command error", -102: "Syntax error", -104: "Data type error",
           -108: "Parameter not allowed", -109: "Missing parameter", -113: "Undefined header",
           -221: "Settings conflict", -222: "Data out of range", -230: "Data corrupt or stale",
           -350: "Queue overflow"}
+
+from capillab import clock as _clock
 
 
 def _node(word: str, mnemonic: str) -> bool:
@@ -152,7 +153,7 @@ class Agilent33220ASim(ScpiSim):
 
     def _set(self, key, value):
         setattr(self, key, value)
-        self.changes.append((time.monotonic(), key, value))
+        self.changes.append((_clock.now(), key, value))
 
     def voltage(self, t):
         """Output voltage at monotonic times t (into the configured load)."""
@@ -387,15 +388,15 @@ class Dmm34461ASim(ScpiSim):
         self.last_duration = duration
         values = [self.source() + self.rng.normal(0.0, self.noise) for _ in range(n)]
         self.memory = values[-self.MEMORY:]
-        self.done_at = time.monotonic() + duration * self.time_scale
+        self.done_at = _clock.now() + duration * self.time_scale
 
     def _fetch(self):
         if self.done_at is None:
             self.push_error(-230)
             return None
-        wait = self.done_at - time.monotonic()
+        wait = self.done_at - _clock.now()
         if wait > 0:
-            time.sleep(wait)
+            _clock.sleep(wait)
         return ",".join(self.fmt(v) for v in self.memory)
 
     def _count(self, arg: str):

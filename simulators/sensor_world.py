@@ -6,13 +6,13 @@ and let go). The sensor's own second-order dynamics, noise and drift are the sim
 time.monotonic clock shared with the simulated input."""
 from __future__ import annotations
 
-import time
-
 import numpy as np
+
+from capillab import clock as _clock
 
 
 class ForceProbeWorld:
-    def __init__(self, clock=time.monotonic):
+    def __init__(self, clock=_clock.now):
         self.clock = clock
         self._pulses: list[tuple[float, float, float]] = []     # (start, end, force)
         self._static: list[tuple[float, float]] = [(float("-inf"), 0.0)]   # (from, force): hung masses

@@ -12,6 +12,16 @@ sent, delayed, dropped, or replaced by a hang-up or a stall.
 An instrument that also talks unprompted (the HMT330's continuous output, ``R``) has
 ``tick() -> bytes``: between requests, every ``poll`` seconds, the server sends what it returns
 (not passed through the faults: they act on replies to requests).
+
+Three ways to serve, one instrument object:
+
+- :class:`PtyServer` and :class:`TcpServer` stand in for hardware (``capillab sim serve``):
+  their own threads, real file descriptors, and the wall clock (``time``), deliberately: a
+  real driver, a third-party client or a fault proxy talks to them at the computer's pace;
+- :class:`LoopbackServer` serves inside the process of an in-process simulated bench (``--sim``,
+  ``sim://NAME``, capillab.loopback): no thread, no descriptor; each reply is delivered at a
+  time on capillab.clock, after the latency and (for a serial line) the line time of the
+  bytes at the instrument's baud rate.
 """
 from __future__ import annotations
 
@@ -23,6 +33,9 @@ import socket
 import threading
 import time
 import tty
+from collections import deque
+
+from capillab import clock, loopback
 
 from .faults import FaultInjector
 
@@ -257,3 +270,120 @@ class TcpServer(_Server):
             self.sock.close()
         except OSError:
             pass
+
+
+class LoopbackServer(_Server):
+    """An in-process link (``sim://NAME``): see the module docstring. ``baudrate`` makes it a
+    serial line (10 bits a byte, 8N1); ``latency`` is the instrument's answer time."""
+
+    def __init__(self, instrument, latency: float = 0.0002, baudrate: int | None = None,
+                 hint: str = "link"):
+        super().__init__(instrument, latency)
+        self.baudrate = baudrate
+        self.lock = threading.RLock()
+        self.stopped = False
+        self.name = loopback.register(self, hint)
+        self.url = f"sim://{self.name}"
+
+    def line_time(self, n: int) -> float:
+        return 10.0 * n / self.baudrate if self.baudrate else 0.0
+
+    def connect(self) -> "_LoopbackConnection":
+        if self.stopped:
+            raise loopback.LinkClosed(f"{self.url} is no longer served")
+        return _LoopbackConnection(self)
+
+    def stop(self) -> None:
+        self.stopped = True
+        loopback.unregister(self.name)
+
+
+class _LoopbackConnection:
+    """One driver's connection to a LoopbackServer (a new one after a reconnect, as on TCP)."""
+
+    def __init__(self, server: LoopbackServer):
+        self.server = server
+        self._queue: deque = deque()       # (time on the clock the bytes arrive, bytes)
+        self._pending = bytearray()
+        self._last = clock.now()           # the last reply's arrival: replies keep their order
+        self.closed = False                # hung up by the instrument
+        self.stalled = False
+
+    def _deliver(self, t: float, data: bytes) -> None:
+        t = max(t, self._last)
+        self._last = t
+        self._queue.append((t, data))
+
+    def write(self, data: bytes) -> None:
+        srv = self.server
+        if self.closed or srv.stopped:
+            raise loopback.LinkClosed("the instrument hung up")
+        faults = srv.faults
+        if self.stalled or (faults is not None and faults.stalled):
+            self.stalled = True
+            return                          # the instrument no longer reads
+        with srv.lock:
+            answered = clock.now() + srv.line_time(len(data)) + srv.latency
+            if faults is None:
+                out = srv.instrument.feed(data)
+                if out:
+                    self._deliver(answered + srv.line_time(len(out)), out)
+                return
+            for request, out in srv._requests(data, self._pending):
+                action = faults.decide(request, out)
+                if action.stall:
+                    self.stalled = True
+                    return
+                if action.close:
+                    self.closed = True
+                    return
+                if action.reply:
+                    self._deliver(answered + action.delay + srv.line_time(len(action.reply)),
+                                  action.reply)
+
+    def read(self, deadline: float) -> bytes | None:
+        srv = self.server
+        tick = getattr(srv.instrument, "tick", None)
+        while True:
+            if self._queue and self._queue[0][0] <= deadline:
+                t, data = self._queue.popleft()
+                clock.sleep_until(t)
+                return data
+            if self.closed or srv.stopped:
+                raise loopback.LinkClosed("the instrument hung up")
+            if tick is None or self.stalled:
+                clock.sleep_until(deadline)
+                return None
+            # unprompted output, looked at every ``poll`` s as the served loop does
+            clock.sleep_until(min(deadline, clock.now() + srv.poll))
+            with srv.lock:
+                out = tick()
+            if out:
+                return out
+            if clock.now() >= deadline:
+                return None
+
+    def close(self) -> None:
+        self._queue.clear()
+
+
+def serve_serial(instrument, host: str | None, baudrate: int = 115200, poll: float | None = None):
+    """A serial instrument: on a pty pair (served, wall clock) or, with ``host`` None,
+    in-process at ``baudrate`` (LoopbackServer). ``poll``: how often unprompted output is
+    looked at (the default ``_Server.poll``)."""
+    if host is None:
+        server = LoopbackServer(instrument, baudrate=baudrate, hint=type(instrument).__name__)
+    else:
+        server = PtyServer(instrument)
+        server.url = f"serial://{server.path}?baudrate={baudrate}"
+    if poll is not None:
+        server.poll = poll
+    return server
+
+
+def serve_tcp(instrument, host: str | None, port: int = 0):
+    """A network instrument: TCP on ``host`` (served, wall clock) or, with ``host`` None,
+    in-process (LoopbackServer)."""
+    if host is None:
+        return LoopbackServer(instrument, hint=type(instrument).__name__)
+    return TcpServer(instrument, host=host, port=port)

@@ -43,13 +43,14 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 import zlib
 from dataclasses import dataclass
 
 import numpy as np
 
 G = 9.81
+
+from capillab import clock as _clock
 
 
 @dataclass
@@ -205,13 +206,13 @@ class ShockWorld:
         self.gravity_axis = "z"
         self.mass = 0.0
         self._lock = threading.Lock()
-        self.t = time.monotonic()
+        self.t = _clock.now()
         self.advance()
 
     # --- physics --------------------------------------------------------------------------
     def advance(self) -> None:
         with self._lock:
-            self.t = time.monotonic()
+            self.t = _clock.now()
             self.axial.update(self.t)
             self.radial.update(self.t)
 

@@ -21,17 +21,21 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 from bisect import bisect_right
 from dataclasses import dataclass
 
 import numpy as np
 
+from capillab import clock as _clock
 from capillab.analysis import liquids
 
 from . import physics_axial, physics_liquid
 from .history import History
 from .kinematics import Axis
+
+
+#: the longest step (s) of the free beam's exact relaxation (the history's time resolution then)
+FREE_STEP = 2e-3
 
 
 @dataclass
@@ -54,7 +58,7 @@ class PullOffWorldConfig:
     stage_low: float = 0.0
     stage_high: float = 25e-3
     fine_start: float = 0.0
-    dt: float = 1e-4
+    dt: float = 2.5e-4               # s, the beam step while bridged or in contact (implicit Euler)
     seed: int = 12345
 
 
@@ -118,7 +122,7 @@ class _Branch:
 class PullOffWorld:
     """World state advanced on demand to the current time of its clock."""
 
-    def __init__(self, config: PullOffWorldConfig | None = None, clock=time.monotonic):
+    def __init__(self, config: PullOffWorldConfig | None = None, clock=_clock.now):
         self.cfg = cfg = config or PullOffWorldConfig()
         self.clock = clock
         self.lock = threading.RLock()
@@ -173,11 +177,21 @@ class PullOffWorld:
         return self._branch().slope(max(gap, 0.0), self.volume)
 
     def formation_gap(self) -> float:
-        """The gap at which the drops on the two solids touch (spherical caps, advancing)."""
-        cfg = self.cfg
-        return (physics_axial.spherical_drop_height(cfg.sphere_radius, self.v_sphere,
+        """The gap at which the drops on the two solids touch (spherical caps, advancing);
+        recomputed when a drop's volume has moved by more than 1e-4 of itself (evaporation
+        changes it by about 1e-5 between two calls; 1e-4 moves the jump-in gap by nanometres)."""
+        key = (round(math.log(max(self.v_sphere, 1e-30)) * 1e4), round(math.log(max(self.v_plane, 1e-30)) * 1e4))
+        if key != self._formation_key:
+            cfg = self.cfg
+            self._formation_key = key
+            self._formation_gap = (
+                physics_axial.spherical_drop_height(cfg.sphere_radius, self.v_sphere,
                                                     math.radians(cfg.theta_sphere_advancing_deg))
                 + physics_axial.sessile_drop_height(self.v_plane, math.radians(cfg.theta_plane_advancing_deg)))
+        return self._formation_gap
+
+    _formation_key = None
+    _formation_gap = 0.0
 
     # --- time --------------------------------------------------------------------------
     def now(self) -> float:
@@ -188,18 +202,6 @@ class PullOffWorld:
 
     def gap(self) -> float:
         return self.gripper(self.t) - self.cfg.contact_position - self.deflection
-
-    def _evaporate(self, dt: float) -> None:
-        if not self.cfg.evaporation:
-            return
-        rho, name = self.liquid.density, self.liquid.name
-        if self.liquid.name.lower() not in physics_liquid.VOLATILITY:
-            return
-        if self.bridged:
-            self.volume = max(self.volume - dt * physics_liquid.evaporation_rate(name, rho, self.volume), 0.0)
-        else:
-            self.v_sphere = max(self.v_sphere - dt * physics_liquid.evaporation_rate(name, rho, self.v_sphere), 0.0)
-            self.v_plane = max(self.v_plane - dt * physics_liquid.evaporation_rate(name, rho, self.v_plane), 0.0)
 
     def _form(self, gap: float) -> None:
         self.bridged = True
@@ -219,13 +221,33 @@ class PullOffWorld:
         self.events.append((self.t, "rupture"))
 
     def advance(self) -> None:
+        """Integrate from the world's last time to the clock's now.
+
+        While the bridge holds, or the solids touch, the beam is stepped at ``cfg.dt`` with the
+        linearised implicit Euler rule (the bridge force is stiff near rupture). While the
+        gripper is free the beam only relaxes, c d' = -k d - m g, which is integrated exactly over
+        steps as long as the gripper cannot close the gap to the drops' jump-in distance within one
+        (the fastest the stages can move): an idle second costs a few hundred steps, not ten
+        thousand. Evaporation is slow: its rates are taken once per call."""
         with self.lock:
             target = self.now()
+            if self.t >= target:
+                return
             cfg = self.cfg
-            c = cfg.beam_stiffness * cfg.beam_time_constant
+            k, c = cfg.beam_stiffness, cfg.beam_stiffness * cfg.beam_time_constant
+            v_max = self.stage.velocity + self.fine.velocity
+            rates = self._evaporation_rates()
             form_gap = None
             while self.t < target:
-                dt = min(cfg.dt, target - self.t)
+                z = self.gripper(self.t) - cfg.contact_position
+                gap = z - self.deflection
+                free = not self.bridged and gap > 0.0
+                if free:
+                    if form_gap is None:
+                        form_gap = self.formation_gap()
+                    dt = min(target - self.t, max(cfg.dt, 0.5 * (gap - form_gap) / v_max), FREE_STEP)
+                else:
+                    dt = min(cfg.dt, target - self.t)
                 self.t += dt
                 z = self.gripper(self.t) - cfg.contact_position
                 if self._z_last is not None and z != self._z_last:
@@ -234,26 +256,46 @@ class PullOffWorld:
                         self.cycles[-1]["volume_at_retract"] = self.volume
                     self.stretching = opening
                 self._z_last = z
-                self._evaporate(dt)
+                self._evaporate(dt, rates)
                 gap = z - self.deflection
                 if not self.bridged:
                     if form_gap is None:
                         form_gap = self.formation_gap()
                     if gap <= form_gap:
                         self._form(gap)
-                elif self.stretching and gap > self.receding.rupture_gap(self.volume):
+                elif self.stretching and gap > self.receding.curve(self.volume)[0][-1]:
                     self._rupture()
                     form_gap = None
-                # force on the beam, upwards positive, and its derivative wrt the deflection
-                f, dfdd = -cfg.beam_stiffness * self.deflection - self.hung_mass * 9.81, -cfg.beam_stiffness
-                if self.bridged:
-                    f -= self.bridge_force(gap)          # pull on the lower solid = -F_upper
-                    dfdd += self._bridge_slope(gap)      # d(-F(z - d))/dd = F'(gap)
-                if gap < 0:
-                    f += cfg.contact_stiffness * gap     # contact pushes the beam down
-                    dfdd -= cfg.contact_stiffness
-                self.deflection += dt * f / (c + dt * max(-dfdd, 0.0))
+                rest = -self.hung_mass * 9.81 / k
+                if not self.bridged and gap >= 0.0:
+                    # exact relaxation of the free beam towards its rest deflection
+                    self.deflection = rest + (self.deflection - rest) * math.exp(-dt * k / c)
+                else:
+                    # force on the beam, upwards positive, and its derivative wrt the deflection
+                    f, dfdd = -k * self.deflection - self.hung_mass * 9.81, -k
+                    if self.bridged:
+                        f -= self.bridge_force(gap)          # pull on the lower solid = -F_upper
+                        dfdd += self._bridge_slope(gap)      # d(-F(z - d))/dd = F'(gap)
+                    if gap < 0:
+                        f += cfg.contact_stiffness * gap     # contact pushes the beam down
+                        dfdd -= cfg.contact_stiffness
+                    self.deflection += dt * f / (c + dt * max(-dfdd, 0.0))
                 self.history.append(self.t, deflection=self.deflection)
+
+    def _evaporation_rates(self) -> tuple[float, float, float]:
+        """Volume lost per second by the bridge, the sphere's drop and the plane's drop now."""
+        if not self.cfg.evaporation or self.liquid.name.lower() not in physics_liquid.VOLATILITY:
+            return 0.0, 0.0, 0.0
+        rho, name = self.liquid.density, self.liquid.name
+        rate = physics_liquid.evaporation_rate
+        return rate(name, rho, self.volume), rate(name, rho, self.v_sphere), rate(name, rho, self.v_plane)
+
+    def _evaporate(self, dt: float, rates: tuple[float, float, float]) -> None:
+        if self.bridged:
+            self.volume = max(self.volume - dt * rates[0], 0.0)
+        else:
+            self.v_sphere = max(self.v_sphere - dt * rates[1], 0.0)
+            self.v_plane = max(self.v_plane - dt * rates[2], 0.0)
 
     camera = None            # the side camera (simulators.pulloff_camera), when the bench has one
 
