@@ -152,7 +152,9 @@ def _points(run):
     if not branches:
         raise ValueError(f"{run.path}: no branch events: not a shock-absorber run")
     times = np.array([b[0] for b in branches])
-    idx = np.searchsorted(times, pos.time, side="right") - 1
+    # a branch starts with the points recorded after its event: a point taken at the very instant
+    # of the next branch's event (no time passes between them on a simulated clock) ends its own
+    idx = np.searchsorted(times, pos.time, side="left") - 1
     labels = [branches[i] if i >= 0 else (0.0, "", "", -1) for i in idx]
     return pos.value, pz.value, px.value, sz.value, sx.value, labels
 

@@ -8,6 +8,7 @@ a protocol moves, the sample watchdog trips when a monitored stream falls silent
 """
 from __future__ import annotations
 
+import collections
 import contextlib
 import logging
 import math
@@ -56,7 +57,8 @@ class RunContext:
         self._invalid_run: dict[str, int] = {}
         self.watchdog = SampleWatchdog(max_sample_gap, self._watchdog_trip)
         self.listeners: list = []                # callables(kind, payload) for live views
-        self._reading: str | None = None
+        self._reading: tuple[str, float] | None = None      # (role, since) of the read in progress
+        self._readings: collections.deque = collections.deque(maxlen=16)   # (role, start, end)
         self._bar = None
 
     # --- for protocols --------------------------------------------------------------------
@@ -141,17 +143,34 @@ class RunContext:
 
     @contextlib.contextmanager
     def reading(self, role: str):
-        """The protocol is waiting on ``role``'s instrument: a watchdog trip names it."""
-        self._reading = role
+        """The protocol is waiting on ``role``'s instrument: a watchdog trip names the reading
+        that held the loop longest (a timed-out and retried query, say), not merely the one in
+        progress when the gap crossed the limit."""
+        start = clock.now()
+        self._reading = (role, start)
         try:
             yield
         finally:
             self._reading = None
+            self._readings.append((role, start, clock.now()))
+
+    def _longest_reading(self, since: float):
+        """The role whose reading covered most of the span from ``since`` to now."""
+        now = clock.now()
+        spans = list(self._readings) + ([(*self._reading, now)] if self._reading else [])
+        best, longest = None, 0.0
+        for role, t0, t1 in spans:
+            covered = min(t1, now) - max(t0, since)
+            if covered > longest:
+                best, longest = role, covered
+        return best, longest
 
     def _watchdog_trip(self, why: str) -> None:
-        """From the watchdog's thread: emergency stops that need no reply, then fail."""
-        role = self._reading
-        where = f" while reading {self.instruments.describe(role)}" if role else ""
+        """From the watchdog (its thread, or its timer on the simulated clock): emergency stops
+        that need no reply, then fail."""
+        role, held = self._longest_reading(clock.now() - self.watchdog.max_gap)
+        where = (f" while reading {self.instruments.describe(role)} ({held * 1e3:.0f} ms in that read)"
+                 if role else "")
         self.fail_reason = f"sample watchdog: {why}{where}"
         try:
             self.event(EventKind.FAULT, detail=self.fail_reason[:230])

@@ -20,8 +20,8 @@ class Drill:
     spec: str
     status: str
     reason: str
-    fired: float | None            # time.monotonic of the first firing, None if it never fired
-    noticed: float | None          # time.monotonic of the run's first fault/interlock event
+    fired: float | None            # clock time of the first firing, None if it never fired
+    noticed: float | None          # clock time of the run's first fault/interlock event
     travel: float | None           # m the stage went past its last position seen before the fault
     samples_before: int            # samples of the first stream recorded before the fault
     run_file: str
@@ -58,6 +58,8 @@ def drill(protocol: str, instrument: str, spec: str, overrides: dict, out_dir: s
         pos = run.streams["stage_position"]
         seen = pos.value[pos.time < fired - t0]
         last = seen[-1] if len(seen) else (pos.value[0] if len(pos.value) else math.nan)
-        travel = abs(stage.position(clock.now()) - last)
+        # the bench's own clock: the simulated one ends with the run, and still tells its time
+        now = bench.clock.now() if bench.clock is not None else clock.now()
+        travel = abs(stage.position(now) - last)
     return Drill(protocol, instrument, spec, outcome.status, outcome.reason, fired, noticed,
                  travel, before, str(outcome.run_file), bench)

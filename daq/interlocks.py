@@ -7,6 +7,7 @@ allowed), from the protocol's settings, and from the instruments' own ratings.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,6 +54,12 @@ class Interlocks:
         """The first sample beyond a limit: (limit, time, value), or None."""
         limits = self.limits.get(stream)
         if not limits:
+            return None
+        if isinstance(values, float) and isinstance(times, float):    # one sample: no arrays
+            for lim in limits:
+                if not (math.isfinite(values) and (lim.low is None or values >= lim.low)
+                        and (lim.high is None or values <= lim.high)):
+                    return lim, times, values
             return None
         v = np.atleast_1d(np.asarray(values, dtype=float))
         t = np.atleast_1d(np.asarray(times, dtype=float))

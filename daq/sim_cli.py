@@ -5,6 +5,9 @@ import sys
 
 from .errors import ConfigError
 
+#: the last line of the bench file ``sim serve`` prints: a reader has the whole file once it sees it
+END_OF_BENCH_FILE = "# end of bench file\n"
+
 
 def _fault_table(args, single: bool) -> dict:
     """``--fault`` options (and ``--faults FILE``'s ``[faults]`` table) -> the bench's table."""
@@ -67,7 +70,7 @@ def cmd_sim(args) -> int:
         signal.signal(sig, lambda *a: stop.set())
     for name, inj in bench.faults.items():
         print(f"faults armed on {name}: {inj.describe()}", file=sys.stderr, flush=True)
-    print(bench.toml, flush=True)
+    print(bench.toml + END_OF_BENCH_FILE, flush=True)
     try:
         while not stop.wait(0.2):
             pass
@@ -82,7 +85,12 @@ def add_parsers(sub, parser_class) -> None:
     s = sub.add_parser("sim", help="simulated benches and instruments")
     ss = s.add_subparsers(dest="sim_command", parser_class=parser_class, required=True)
     ss.add_parser("list", help="list the simulated benches and instruments")
-    serve = ss.add_parser("serve", help="serve a bench or one instrument until SIGINT/SIGTERM")
+    serve = ss.add_parser("serve", help="serve a bench or one instrument until SIGINT/SIGTERM",
+                          description="Serve a simulated bench or one simulated instrument on the wall clock "
+                                      "(ptys and TCP on 127.0.0.1) until SIGINT/SIGTERM, and print the bench file "
+                                      "that reaches it on stdout. The file is complete when its last line, "
+                                      f"'{END_OF_BENCH_FILE.strip()}', has been printed; 'capillab check --bench FILE' "
+                                      "and 'capillab run PROTOCOL --bench FILE' take it as it is.")
     serve.add_argument("name")
     serve.add_argument("--listen", help="tcp://HOST:PORT (explicit host) or pty, for a single instrument")
     serve.add_argument("--fault", action="append", metavar="[INSTRUMENT:]KIND[@TRIGGER]",

@@ -5,6 +5,8 @@ sensor, or the FT-S270); the gripper rides on a Positioner (the M-126 on its C-8
 """
 from __future__ import annotations
 
+import functools
+
 from capillab.analysis import pulloff
 from capillab.analysis.events import EventKind
 from capillab.daq.errors import ConfigError, RunFailed
@@ -20,6 +22,13 @@ from capillab.drivers.interfaces import (
 
 from .base import Protocol
 from .motion import BoundedMove, clamped_travel, prepare_stage
+
+
+@functools.lru_cache(maxsize=None)
+def _reads_a_beam(cls: type) -> bool:
+    """A BeamForceSensor (deflection and force) or a plain ForceSensor; asked once per driver
+    class, since a runtime Protocol check walks every member on each call of a fast loop."""
+    return issubclass(cls, BeamForceSensor)
 
 
 class PullOff(Protocol):
@@ -67,7 +76,7 @@ class PullOff(Protocol):
     def _sample(self, ctx, force_sensor, stage, check: bool = True):
         t = ctx.clock()
         with ctx.reading("force"):
-            if isinstance(force_sensor, BeamForceSensor):
+            if _reads_a_beam(type(force_sensor)):
                 d = force_sensor.deflection()
                 f = force_sensor.force_from_deflection(d)
             else:

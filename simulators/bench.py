@@ -70,6 +70,8 @@ def _toml_value(v) -> str:
         return "true" if v else "false"
     if isinstance(v, (int, float)):
         return repr(float(v)) if isinstance(v, float) else str(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
@@ -111,6 +113,20 @@ class SimulatedBench(BenchFaults):
         if self.clock is not None:
             uninstall_clock(self.clock)
 
+    def _serve_objects(self, host: str) -> None:
+        """A served bench's cameras and input cards have no wire protocol of their own: serve
+        each on capillab's object link (simulators.object_link) and put its url in the bench
+        file, so the file reaches every instrument of the bench."""
+        from .object_link import ObjectLink
+
+        for name, obj in self.in_process.items():
+            entry = self.config.get("instruments", {}).get(name)
+            if entry is None:
+                continue
+            server = TcpServer(ObjectLink(obj, name), host=host)
+            self.servers.append(server)
+            entry["url"] = server.url
+
     def act(self, action: str, **params) -> None:
         """An operator action performed by the world (release the shuttle, hang a mass...)."""
         method = getattr(self.world, action.replace("-", "_"), None)
@@ -146,6 +162,8 @@ class SimulatedBench(BenchFaults):
                 uninstall_clock(sim_clock)
             raise
         bench.clock = sim_clock
+        if not in_process:
+            bench._serve_objects(host)
         if faults:
             try:
                 bench.set_faults(faults)

@@ -33,6 +33,12 @@ class History:
             for col in self.values.values():
                 del col[:self.keep]
 
+    def set_last(self, **values: float) -> None:
+        """The state changed at the last instant kept (an operator's action): what it holds now."""
+        for name, v in values.items():
+            if self.values[name]:
+                self.values[name][-1] = float(v)
+
     def at(self, times, name: str) -> np.ndarray:
         times = np.asarray(times, dtype=float)
         if not self.t or times.size == 0:

@@ -158,7 +158,22 @@ class KeyenceLKGSim:
         true = self.measure()
         n = self.noise / math.sqrt(4 ** self.averaging[out])
         raw = true + self.rng.normal(0.0, n) if abs(true) <= RANGE_M else true
-        return self._format(out, np.array([self._true(out, raw)]))[0]
+        return self._format_one(out, self._true(out, raw))
+
+    def _format_one(self, out: int, metres: float) -> str:
+        """One value as _format writes it (a polled M1/M0/MS reply), without the array work."""
+        if self.value_fault:
+            return self._format(out, np.array([metres]))[0]
+        scale, dec = DISPLAY[self.display[out]]
+        v = metres / scale
+        if math.isnan(v):
+            return "XXXXXXXX"
+        text = f"%+08.{dec}f" % v
+        if v > 0 and (len(text) > 8 or metres > RANGE_M):
+            return "+FFFFFFF"
+        if v < 0 and (len(text) > 8 or metres < -RANGE_M):
+            return "-FFFFFFF"
+        return text
 
     # --- storage ----------------------------------------------------------------------------
     def _period(self) -> float:

@@ -174,6 +174,8 @@ class LateralWorld:
             self.advance()
             self.X[:] = 0.0
             self.X[self.ix] = displacement
+            # a sample taken at the very instant of the release sees the shuttle where it was let go
+            self.history.set_last(x=displacement)
 
     def apply_force(self, force: float) -> None:
         """A known horizontal force on the shuttle (a proof mass over a pulley); 0 removes it."""

@@ -24,41 +24,106 @@ from . import physics_axial
 from . import render as synth
 from .camera_sim import SimulatedCamera
 
+#: RK4 steps over the longest meridian a climb may follow (2.5 x (gap + contact radius))
+CLIMB_STEPS = 600
 
-def flat_bridge_profile(volume: float, gap: float, theta_top: float, theta_bottom: float):
+
+def _meridian(r, psi, P):
+    sp = math.sin(psi)
+    return math.cos(psi), sp, P - sp / r, math.pi * r * r * sp
+
+
+def _rk4(state, ds, P):
+    r, z, psi, v = state
+    k1 = _meridian(r, psi, P)
+    r2, p2 = r + 0.5 * ds * k1[0], psi + 0.5 * ds * k1[2]
+    if r2 <= 0:
+        return None
+    k2 = _meridian(r2, p2, P)
+    r3, p3 = r + 0.5 * ds * k2[0], psi + 0.5 * ds * k2[2]
+    if r3 <= 0:
+        return None
+    k3 = _meridian(r3, p3, P)
+    r4, p4 = r + ds * k3[0], psi + ds * k3[2]
+    if r4 <= 0:
+        return None
+    k4 = _meridian(r4, p4, P)
+    return tuple(y + ds * (a + 2 * b + 2 * c + d) / 6
+                 for y, a, b, c, d in zip(state, k1, k2, k3, k4))
+
+
+def climb(r_b: float, theta_b: float, P: float, h: float, keep: bool = False):
+    """The meridian from the bottom contact (r_b, 0), leaving the face at ``theta_b`` through
+    the liquid, with d psi/ds = P - sin(psi)/r, up to z = h: the end state (r, z, psi, volume)
+    and, with ``keep``, the (z, r) points on the way. Classical fixed-step RK4 in arc length
+    (the world's own integrator, some 200 times faster than an adaptive solver here, which the
+    camera's budget of a few ms a frame needs); the last step is cut to end on z = h by
+    Newton's rule on the step length. None if the curve pinches, loops or turns back."""
+    psi0 = math.pi - theta_b
+    ds = 2.5 * (h + r_b) / CLIMB_STEPS
+    state = (r_b, 0.0, psi0, 0.0)
+    zs, rs = [0.0], [r_b]
+    for _ in range(CLIMB_STEPS):
+        nxt = _rk4(state, ds, P)
+        if nxt is None:
+            return None
+        if nxt[1] >= h:
+            step = ds * (h - state[1]) / (nxt[1] - state[1])
+            for _ in range(3):
+                end = _rk4(state, step, P)
+                if end is None:
+                    return None
+                slope = math.sin(end[2]) or 1e-12
+                step -= (end[1] - h) / slope
+            end = _rk4(state, step, P)
+            if end is None:
+                return None
+            if keep:
+                zs.append(end[1])
+                rs.append(end[0])
+            return end, (np.array(zs), np.array(rs))
+        if nxt[0] < 1e-3 * r_b or nxt[1] < -1e-6 * h or abs(nxt[2] - psi0) > math.pi:
+            return None
+        state = nxt
+        if keep:
+            zs.append(state[1])
+            rs.append(state[0])
+    return None
+
+
+def flat_bridge_profile(volume: float, gap: float, theta_top: float, theta_bottom: float,
+                        guess: tuple[float, float] | None = None):
     """The zero-gravity bridge of ``volume`` between two parallel flat faces ``gap`` apart with
     the given contact angles (deg), all in px: (z, r, truth). The meridian is integrated up
-    from the bottom contact (simulators.render._climb); the bottom wetted radius and the
-    pressure are solved for the top angle and the volume. ValueError if no such bridge."""
+    from the bottom contact (``climb``); the bottom wetted radius and the pressure are solved
+    for the top angle and the volume (``guess``: a nearby solution, e.g. the last frame's).
+    ValueError if no such bridge."""
     tb, tt = math.radians(theta_bottom), math.radians(theta_top)
     h = float(gap)
-
-    def ends(x):
-        sol = synth._climb(x[0], tb, x[1], h)
-        return None if sol is None else sol.y_events[0][0]
 
     def res(x):
         if x[0] <= 0:
             return [1.0, 1.0]
-        e = ends(x)
-        if e is None:
+        out = climb(x[0], tb, x[1], h)
+        if out is None:
             return [1.0, 1.0]
+        e = out[0]
         return [e[2] - tt, e[3] / volume - 1.0]
 
     r0 = math.sqrt(volume / (math.pi * h))
-    guess = (r0, -(math.cos(tt) + math.cos(tb)) / h + 1.0 / r0)
-    sol = root(res, guess, method="hybr", options={"xtol": 1e-10})
-    if not sol.success or max(abs(v) for v in res(sol.x)) > 1e-7:
+    starts = ([guess] if guess is not None else []) + [(r0, -(math.cos(tt) + math.cos(tb)) / h + 1.0 / r0)]
+    for start in starts:
+        sol = root(res, start, method="hybr", options={"xtol": 1e-12})
+        if sol.success and max(abs(v) for v in res(sol.x)) <= 1e-7:
+            break
+    else:
         raise ValueError(f"no flat-face bridge of {volume:.4g} px^3 at {gap:.4g} px "
                          f"({theta_top:.3g}/{theta_bottom:.3g} deg)")
     r_b, P = float(sol.x[0]), float(sol.x[1])
-    end = synth._climb(r_b, tb, P, h)
-    dense = synth._climb(r_b, tb, P, h, t_eval=np.linspace(0.0, end.t_events[0][0], 1500))
-    z, r = dense.y[1], dense.y[0]
-    order = np.argsort(z)
-    e = end.y_events[0][0]
+    e, (z, r) = climb(r_b, tb, P, h, keep=True)
     truth = {"gap": h, "volume": float(e[3]), "theta_top": math.degrees(e[2]), "theta_bottom": theta_bottom,
              "r_top": float(e[0]), "r_bottom": r_b, "pressure": P}
+    order = np.argsort(z, kind="stable")
     return z[order], r[order], truth
 
 
@@ -78,6 +143,7 @@ class PullOffCamera(SimulatedCamera):
         self.pixel_size = nominal_pixel_size      # the lens's nominal scale, not calibrated
         self.width, self.height = width, height
         self.frames: list[dict] = []             # the truth of every frame, in SI (world.truth)
+        self._last = None                        # the last bridge solved: (r_b, P, angles), a start
 
     def state(self) -> dict:
         """What the camera sees now, from the world (SI): bridged or not, gap, volume, angles."""
@@ -106,7 +172,11 @@ class PullOffCamera(SimulatedCamera):
         truth = {"view_gap": h * k, "pixel_size": k}
         wet = view == "wet" and st["bridged"]
         if wet:
-            z, r, tr = flat_bridge_profile(st["volume"] / k ** 3, h, st["theta_top"], st["theta_bottom"])
+            v_px = st["volume"] / k ** 3
+            guess = self._last if self._last is not None and self._last[2] == (st["theta_top"], st["theta_bottom"]) else None
+            z, r, tr = flat_bridge_profile(v_px, h, st["theta_top"], st["theta_bottom"],
+                                           guess=None if guess is None else guess[:2])
+            self._last = (tr["r_bottom"], tr["pressure"], (st["theta_top"], st["theta_bottom"]))
             scene.profile = (z, r, tr)
             truth.update({"volume": tr["volume"] * k ** 3, "contact_angle_top": tr["theta_top"],
                           "contact_angle_bottom": tr["theta_bottom"], "r_bottom": tr["r_bottom"] * k})

@@ -115,6 +115,26 @@ def _lighting(scene: Scene, u, v):
         - a * 0.3 * ((u / scene.width - 0.5) ** 2 + (v / scene.height - 0.5) ** 2)
 
 
+_GEOMETRY: dict = {}
+
+
+def _geometry(W: int, H: int, uc: float, vc: float, tilt: float, lighting: float):
+    """Scene coordinates of every pixel (X along the faces, Z up from the centre line) and the
+    uneven lighting, which depend only on the view: kept for the next frame of the same view."""
+    key = (W, H, uc, vc, tilt, lighting)
+    if key not in _GEOMETRY:
+        u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+        phi = math.radians(tilt)
+        du, dv = u - uc, v - vc
+        X = du * math.cos(phi) + dv * math.sin(phi)
+        Zc = -(-du * math.sin(phi) + dv * math.cos(phi))
+        light = _lighting(Scene(width=W, height=H, lighting=lighting), u, v)
+        if len(_GEOMETRY) > 8:
+            _GEOMETRY.clear()
+        _GEOMETRY[key] = (X, Zc, light)
+    return _GEOMETRY[key]
+
+
 def render(scene: Scene, wet: bool = True, rng=None):
     """The image (float32) and the truth; ``wet=False`` gives the dry reference."""
     import cv2
@@ -122,12 +142,7 @@ def render(scene: Scene, wet: bool = True, rng=None):
     rng = rng if rng is not None else np.random.default_rng(scene.seed)
     W, H = scene.width, scene.height
     uc, vc = scene.center or (W / 2, H / 2)
-    u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
-    phi = math.radians(scene.tilt)
-    du, dv = u - uc, v - vc
-    # scene coordinates: X along the faces, Z up from the bottom face
-    X = du * math.cos(phi) + dv * math.sin(phi)
-    Zc = -(-du * math.sin(phi) + dv * math.cos(phi))
+    X, Zc, light = _geometry(W, H, uc, vc, scene.tilt, scene.lighting)
     h = scene.gap
     Z = Zc + h / 2
     c_solid = np.clip(0.5 + np.maximum(Z - h, -Z), 0.0, 1.0)
@@ -140,17 +155,22 @@ def render(scene: Scene, wet: bool = True, rng=None):
         truth = dict(truth)
         truth["tilt"] = scene.tilt
         dr = np.gradient(r, z)
-        Zq = np.clip(Z, z[0], z[-1])
-        rz = np.interp(Zq, z, r)
-        cosn = 1.0 / np.sqrt(1.0 + np.interp(Zq, z, dr) ** 2)
-        d = (np.abs(X) - rz) * cosn
-        c_liq = np.clip(0.5 - d, 0.0, 1.0) * ((Z > -0.5) & (Z < h + 0.5))
-        core = np.exp(-(X / (0.25 * np.maximum(rz, 1.0))) ** 2) * 0.55
-        t_liq = 0.1 + core
-        transmission = transmission * (1.0 - c_liq * (1.0 - t_liq))
+        # the liquid lies between the faces: only the rows that cross them are computed
+        rows = np.flatnonzero((Z.max(axis=1) > -0.5) & (Z.min(axis=1) < h + 0.5))
+        if rows.size:
+            band = slice(rows[0], rows[-1] + 1)
+            Xb, Zb = X[band], Z[band]
+            Zq = np.clip(Zb, z[0], z[-1])
+            rz = np.interp(Zq, z, r)
+            cosn = 1.0 / np.sqrt(1.0 + np.interp(Zq, z, dr) ** 2)
+            d = (np.abs(Xb) - rz) * cosn
+            c_liq = np.clip(0.5 - d, 0.0, 1.0) * ((Zb > -0.5) & (Zb < h + 0.5))
+            core = np.exp(-(Xb / (0.25 * np.maximum(rz, 1.0))) ** 2) * 0.55
+            t_liq = 0.1 + core
+            transmission[band] = transmission[band] * (1.0 - c_liq * (1.0 - t_liq))
         truth["axis"] = (uc, vc)
-    img = scene.background * _lighting(scene, u, v) * (scene.dark / scene.background
-                                                       + (1 - scene.dark / scene.background) * transmission)
+    img = scene.background * light * (scene.dark / scene.background
+                                      + (1 - scene.dark / scene.background) * transmission)
     img = img.astype(np.float32)
     if scene.blur > 0:
         img = cv2.GaussianBlur(img, (0, 0), scene.blur)

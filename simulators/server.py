@@ -309,10 +309,19 @@ class _LoopbackConnection:
         self.closed = False                # hung up by the instrument
         self.stalled = False
 
+    #: a long reply on a serial line arrives in pieces of this many bytes, each at its line time
+    PIECE = 1024
+
     def _deliver(self, t: float, data: bytes) -> None:
-        t = max(t, self._last)
-        self._last = t
-        self._queue.append((t, data))
+        """Queue ``data`` to arrive by ``t``; on a serial line a long reply streams in, piece by
+        piece (a 590 kB LK-G storage download takes 51 s at 115200 baud and keeps an idle timeout
+        alive all along)."""
+        line_time = self.server.line_time
+        t_start = max(t - line_time(len(data)), self._last)
+        for i in range(0, len(data), self.PIECE if self.server.baudrate else len(data)):
+            piece = data[i:i + self.PIECE] if self.server.baudrate else data
+            self._last = max(t_start + line_time(i + len(piece)), self._last)
+            self._queue.append((self._last, piece))
 
     def write(self, data: bytes) -> None:
         srv = self.server

@@ -33,7 +33,6 @@ from . import physics_axial, physics_liquid
 from .history import History
 from .kinematics import Axis
 
-
 #: the longest step (s) of the free beam's exact relaxation (the history's time resolution then)
 FREE_STEP = 2e-3
 
@@ -238,8 +237,8 @@ class PullOffWorld:
             v_max = self.stage.velocity + self.fine.velocity
             rates = self._evaporation_rates()
             form_gap = None
+            z = self.gripper(self.t) - cfg.contact_position
             while self.t < target:
-                z = self.gripper(self.t) - cfg.contact_position
                 gap = z - self.deflection
                 free = not self.bridged and gap > 0.0
                 if free:

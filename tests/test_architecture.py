@@ -105,10 +105,12 @@ def test_no_capability_probing(folder):
     assert hits == []
 
 
+# every layer may read the run's clock; drivers and simulators meet on in-process links
+TIME = ("capillab.clock", "capillab.loopback")
 ALLOWED = {   # docs/design.md section 1, with this round's corrections
-    "drivers": ("capillab.drivers", "capillab.quantities", "capillab"),
-    "simulators": ("capillab.simulators", "capillab.analysis.liquids", "capillab"),
-    "analysis": ("capillab.analysis", "capillab.quantities", "capillab"),
+    "drivers": ("capillab.drivers", "capillab.quantities", "capillab", *TIME),
+    "simulators": ("capillab.simulators", "capillab.analysis.liquids", "capillab", *TIME),
+    "analysis": ("capillab.analysis", "capillab.quantities", "capillab", "capillab.clock"),
 }
 
 

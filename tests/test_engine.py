@@ -133,7 +133,7 @@ def test_taps_feed_subscribers_from_the_recorder(tmp_path):
 
 
 def test_kill_9_during_a_run_leaves_an_unfinished_but_readable_file(tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "capillab.daq.cli", "run", "stream", "--sim", "--out",
+    proc = subprocess.Popen([sys.executable, "-m", "capillab.daq.cli", "run", "stream", "--sim", "--realtime", "--out",
                              str(tmp_path), "--set", "rate=10kHz", "--set", "duration=60"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 60

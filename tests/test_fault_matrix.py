@@ -3,7 +3,6 @@ and harmonic benches, through the whole session. Each case checks, from the run 
 the simulator's own state: the run failed naming the instrument; data before the fault is
 kept; nothing moves or outputs afterwards; the fault was noticed within its bound."""
 import math
-import time
 
 import pytest
 
@@ -71,10 +70,10 @@ def test_pull_off_fault(inst, kind, tmp_path):
         f"noticed {(_first_failure_time(run) - fired) * 1e3:.0f} ms after the fault")
     # nothing moves afterwards, and the stage went at most max_blind_travel past the last
     # position it was seen at before the fault
-    world = bench.world
-    p1 = world.stage.position(time.monotonic())
-    time.sleep(0.2)
-    assert world.stage.position(time.monotonic()) == pytest.approx(p1, abs=1e-9)
+    world, clock = bench.world, bench.clock         # the run's simulated clock, after the run
+    p1 = world.stage.position(clock.now())
+    clock.sleep(0.2)
+    assert world.stage.position(clock.now()) == pytest.approx(p1, abs=1e-9)
     pos = run.streams["stage_position"]
     good = pos.value[pos.time < fired - t0]
     last_seen = good[-1] if len(good) else pos.value[0]
@@ -91,8 +90,10 @@ HARMONIC = {"frequencies": "20,50,100", "cycles": "5", "min_duration": "0.3", "s
 @pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("inst", ["fgen", "daq", "camera"])
 def test_harmonic_fault(inst, kind, tmp_path):
-    # the sweep starts about 0.5 s after serving; a fault from 0.8 s hits its second frequency
-    outcome, bench, inj = _run("harmonic", inst, kind, tmp_path, "0.8s", HARMONIC)
+    # on the simulated clock the sweep's frequencies start at 0.05, 0.37 and 0.68 s, each with a
+    # frame: a fault from 0.8 s hits the last frequency's acquisition, one from 0.3 s its frame
+    outcome, bench, inj = _run("harmonic", inst, kind, tmp_path, "0.3s" if inst == "camera" else "0.8s",
+                               HARMONIC)
     if not inj.has_fired():
         pytest.fail(f"{kind} on {inst} never fired (status {outcome.status}: {outcome.reason})")
     fired = min(e.t for e in inj.fired)
@@ -111,7 +112,7 @@ def test_harmonic_fault(inst, kind, tmp_path):
         assert kind in ("stall", "close") and "stop not confirmed" in outcome.reason, outcome.reason
         assert "fgen" in outcome.reason and "may still be moving or outputting" in outcome.reason
     else:
-        now = time.monotonic()
+        now = bench.clock.now()
         assert bench.world.stroke(now) == pytest.approx(bench.world.stroke(now + 0.05), abs=1e-12)
     bound = 1.0 + 0.1                   # a generator reply or a block: its 1 s timeout
     assert _first_failure_time(run) - fired <= bound + 0.3, (
