@@ -1,9 +1,15 @@
-"""CPU cost of the simulated worlds per simulated second (issue 13 asks at most 0.2).
+"""How fast the simulated benches run.
 
-    python benchmarks/simulators.py
+    python benchmarks/simulators.py            # both tables
+    python benchmarks/simulators.py --runs     # only the whole runs
+    python benchmarks/simulators.py --worlds   # only the worlds
 
-Each world runs on a manual clock, so the figure is the world's own computation (what the
-instrument servers add on top is measured by benchmarks/acquisition.py).
+1. Whole runs: every protocol on its in-process simulated bench, as ``capillab run PROTOCOL
+   --sim --no-analyze`` runs it (simulated clock, drivers speaking their wire protocols over
+   in-process links): the simulated seconds the run lasted, the wall seconds it took, and their
+   ratio (above 1: faster than real time). Exit 1 if a run failed or none was measured.
+2. Worlds alone: the CPU cost of each simulated world per simulated second, on a manual clock
+   (the world's own computation; what the instruments and drivers add is in the whole runs).
 """
 from __future__ import annotations
 
@@ -211,10 +217,54 @@ BENCHES = (("pull-off", pull_off), ("lateral", lateral), ("harmonic", harmonic),
            ("gripper", gripper))
 
 
-def main() -> None:
-    for name, fn in BENCHES:
-        print(f"{name:15s} {fn():8.4f} CPU-s per simulated second")
+def whole_runs(out_dir: str) -> int:
+    """Each protocol on its simulated bench; returns the number of runs that failed."""
+    import h5py
+
+    from capillab import protocols
+    from capillab.daq.session import RunRequest, run_session
+
+    failed = measured = 0
+    print(f"{'protocol':30s} {'bench':26s} {'simulated s':>11s} {'wall s':>8s} {'sim/wall':>9s}")
+    for name in protocols.PROTOCOLS:
+        bench = protocols.load(name).BENCH
+        t0 = time.perf_counter()
+        outcome = run_session(RunRequest(name, sim=True, out_dir=out_dir, analyze=False, assume_yes=True))
+        wall = time.perf_counter() - t0
+        if outcome.status != "completed":
+            failed += 1
+            print(f"{name:30s} {bench:26s} FAILED: {outcome.reason[:80]}")
+            continue
+        with h5py.File(outcome.run_file, "r") as f:
+            simulated = float(f.attrs["duration"])
+        measured += 1
+        print(f"{name:30s} {bench:26s} {simulated:11.2f} {wall:8.2f} {simulated / wall:9.1f}")
+    if not measured:
+        print("nothing measured")
+        return failed + 1
+    return failed
+
+
+def main() -> int:
+    import argparse
+    import logging
+    import tempfile
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--runs", action="store_true", help="only the whole runs")
+    p.add_argument("--worlds", action="store_true", help="only the worlds")
+    args = p.parse_args()
+    logging.getLogger("capillab").setLevel(logging.WARNING)
+    bad = 0
+    if not args.worlds:
+        with tempfile.TemporaryDirectory() as out:
+            bad = whole_runs(out)
+    if not args.runs:
+        print()
+        for name, fn in BENCHES:
+            print(f"{name:15s} {fn():8.4f} CPU-s per simulated second (world alone)")
+    return 1 if bad else 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

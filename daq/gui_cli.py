@@ -1,7 +1,7 @@
 """``capillab gui`` (the operator's live window) and ``capillab watch RUN.h5`` (review).
 
     capillab gui [--bench FILE | --sim] [--protocol NAME] [--set k=v ...] [--config FILE]
-                 [--out DIR] [--autostart] [--quit-when-done] [--screenshot FILE.png]
+                 [--out DIR] [--autostart] [--speed X] [--quit-when-done] [--screenshot FILE.png]
     capillab watch RUN.h5 [--quit-when-done] [--screenshot FILE.png]
 
 Exit codes as ``capillab run``: 0 the run completed and its analysis worked, 1 it failed or
@@ -50,7 +50,23 @@ def cmd_gui(args) -> int:
     resolve_settings(cls.SETTINGS, overrides, complete=False)   # as 'capillab run' checks them
     return _run_window(protocol=args.protocol, bench_file=args.bench, sim=args.sim, overrides=overrides,
                        config_file=args.config, out_dir=args.out, autostart=args.autostart,
-                       quit_when_done=args.quit_when_done, screenshot=args.screenshot)
+                       quit_when_done=args.quit_when_done, screenshot=args.screenshot,
+                       speed=_speed(args.speed))
+
+
+def _speed(text: str) -> float | None:
+    """``--speed``: a factor (1 real time, 10 ten times faster) or ``max``."""
+    from .errors import ConfigError
+
+    if text.strip().lower() in ("max", "fast", "inf"):
+        return None
+    try:
+        speed = float(text.strip().lower().removeprefix("x"))
+    except ValueError:
+        raise ConfigError(f"--speed: a factor (1, 10) or max, got {text!r}") from None
+    if not speed > 0:
+        raise ConfigError(f"--speed: must be positive, got {text!r}")
+    return speed
 
 
 def cmd_watch(args) -> int:
@@ -76,6 +92,9 @@ def add_parser(sub) -> None:
     g.add_argument("--config", help="protocol settings (TOML) to fill the form from")
     g.add_argument("--out", default="runs", help="folder for run files (default: runs)")
     g.add_argument("--autostart", action="store_true", help="start the protocol at once")
+    g.add_argument("--speed", default="1", metavar="X",
+                   help="with --sim: the simulated bench's pace, 1 (real time, the default), 10, or max "
+                        "(as fast as the computer allows); a busy computer makes it fall behind, never trip")
     g.add_argument("--quit-when-done", action="store_true",
                    help="close when the run ends; exit code as 'capillab run'")
     g.add_argument("--screenshot", metavar="FILE.png", help="save the window just before it closes")

@@ -6,7 +6,9 @@ sensor, or the FT-S270); the gripper rides on a Positioner (the M-126 on its C-8
 from __future__ import annotations
 
 import functools
+import math
 
+from capillab import clock
 from capillab.analysis import pulloff
 from capillab.analysis.events import EventKind
 from capillab.daq.errors import ConfigError, RunFailed
@@ -62,6 +64,7 @@ class PullOff(Protocol):
     def __init__(self, settings: dict):
         self.s = settings
         self._move: BoundedMove | None = None     # the move in progress, for resume
+        self._next_sample = -math.inf             # clock time of the next paced sample
         self._stage = self._force = self._camera = None
         if settings["approach_limit"] >= settings["approach_start"]:
             raise ConfigError("settings.approach_limit: must lie below approach_start")
@@ -70,10 +73,19 @@ class PullOff(Protocol):
                 "max_blind_travel": Setting(20e-6, "m", gt=0, help="a move never runs more than this past "
                                                              "the last monitored sample"),
                 "max_sample_gap": Setting(0.1, "s", gt=0, help="while moving, a stream silent for longer "
-                                                         "trips the sample watchdog")}
+                                                         "trips the sample watchdog"),
+                "sample_period": Setting(0.0, "s", ge=0, le=0.05, help="time between two force samples "
+                                         "(0: as fast as the links answer, about 1.7 ms on an LK-G at 115200 "
+                                         "baud)")}
 
     # --- helpers --------------------------------------------------------------------------
     def _sample(self, ctx, force_sensor, stage, check: bool = True):
+        period = self.s["sample_period"]
+        if period > 0:              # paced sampling: one sample every period, not as fast as the links go
+            now = clock.now()
+            if now < self._next_sample:
+                clock.sleep_until(self._next_sample)
+            self._next_sample = max(now, self._next_sample) + period
         t = ctx.clock()
         with ctx.reading("force"):
             if _reads_a_beam(type(force_sensor)):

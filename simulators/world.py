@@ -57,7 +57,7 @@ class PullOffWorldConfig:
     stage_low: float = 0.0
     stage_high: float = 25e-3
     fine_start: float = 0.0
-    dt: float = 2.5e-4               # s, the beam step while bridged or in contact (implicit Euler)
+    dt: float = 1e-3                 # s, the beam step while bridged or in contact (implicit Euler)
     seed: int = 12345
 
 
@@ -177,9 +177,9 @@ class PullOffWorld:
 
     def formation_gap(self) -> float:
         """The gap at which the drops on the two solids touch (spherical caps, advancing);
-        recomputed when a drop's volume has moved by more than 1e-4 of itself (evaporation
-        changes it by about 1e-5 between two calls; 1e-4 moves the jump-in gap by nanometres)."""
-        key = (round(math.log(max(self.v_sphere, 1e-30)) * 1e4), round(math.log(max(self.v_plane, 1e-30)) * 1e4))
+        recomputed when a drop's volume has moved by more than 1e-3 of itself (evaporation
+        changes it by about 1e-5 between two calls; 1e-3 moves the jump-in gap by some 30 nm)."""
+        key = (round(math.log(max(self.v_sphere, 1e-30)) * 1e3), round(math.log(max(self.v_plane, 1e-30)) * 1e3))
         if key != self._formation_key:
             cfg = self.cfg
             self._formation_key = key

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from PySide6 import QtCore, QtGui, QtWidgets
 
+from capillab import clock
 from capillab.daq.errors import ConfigError
 
 from .bench_panel import BenchPanel
@@ -54,8 +55,11 @@ class MainWindow(QtWidgets.QMainWindow):
     def __init__(self, protocol: str = "pull-off", bench_file: str | None = None, sim: bool = False,
                  overrides: dict | None = None, config_file: str | None = None, out_dir: str = "runs",
                  review: str | None = None, autostart: bool = False, quit_when_done: bool = False,
-                 screenshot: str | None = None, refresh_hz: float = 30.0):
+                 screenshot: str | None = None, refresh_hz: float = 30.0, speed: float | None = 1.0):
         super().__init__()
+        #: the simulated bench's pace: 1.0 real time (an operator watches the run unfold), a
+        #: factor, or None as fast as the computer allows
+        self.sim_speed = speed
         from capillab.daq.session import load_protocol
 
         sys.setswitchinterval(min(sys.getswitchinterval(), self.SWITCH_INTERVAL))
@@ -307,7 +311,7 @@ class MainWindow(QtWidgets.QMainWindow):
             return
         request = RunRequest(protocol=self.protocol_cls.NAME, bench_file=self.bench_file, sim=self.sim,
                              overrides=self.form.overrides(), out_dir=self.out_dir,
-                             operator_name="gui", assume_yes=False)
+                             operator_name="gui", assume_yes=False, speed=self.sim_speed if self.sim else None)
         self.outcome = None
         self.worker = RunWorker(request, before_run=self._before_run)
         self.worker.prepared.connect(self._on_prepared)
@@ -531,7 +535,11 @@ class MainWindow(QtWidgets.QMainWindow):
         self.events.refresh(src)
         self._show_trips(src)
         eta = src.eta() if src.status == "running" else None
-        self.eta.setText("" if eta is None or not math.isfinite(eta) else f"ETA {eta:.0f} s")
+        text = "" if eta is None or not math.isfinite(eta) else f"ETA {eta:.0f} s"
+        if src.live and self.sim and clock.simulated() and clock.current().lag > 0.5:
+            # the computer could not keep up: the simulated bench runs late, it never trips for it
+            text = f"{text}  simulated clock {clock.current().lag:.1f} s behind real time".strip()
+        self.eta.setText(text)
         if src.live and src.ctx is not None:
             limits = src.ctx.interlocks.describe()
             if limits != self._limits_shown:
