@@ -140,6 +140,9 @@ def main(argv=None) -> int:
           f"(acquisition thread {100 * stats['acq_cpu'] / wall:.0f} %)")
     print(f"refresh code alone:      {1e3 * win.refresh_seconds / max(win.refreshes, 1):.1f} ms per refresh")
     print(f"acquisition longest gap: {1e3 * stats['max_gap']:.1f} ms between 10 ms blocks")
+    if stats["samples"] == 0 or win.refreshes == r0 or not np.isfinite(stats["max_gap"]):
+        print("nothing measured: the feeder fed no samples or the window never refreshed")
+        return 1
     return 0
 
 

@@ -38,3 +38,15 @@ class SimulatedOperator:
     def perform(self, message: str, action: str | None, params: dict) -> None:
         if action:
             self.bench.act(action, **params)
+
+
+class WorldOperator:
+    """A served simulated bench's world performs the action (over its ``simulated-world``
+    link), as the in-process bench's does."""
+
+    def __init__(self, world):
+        self.world = world
+
+    def perform(self, message: str, action: str | None, params: dict) -> None:
+        if action:
+            self.world.perform(action, params)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from .bench import BenchConfig, check_bench, check_roles
 from .errors import ConfigError
-from .operator import AutoOperator, Operator, SimulatedOperator, TerminalOperator
+from .operator import AutoOperator, Operator, SimulatedOperator, TerminalOperator, WorldOperator
 
 log = logging.getLogger("capillab")
 
@@ -132,11 +132,19 @@ def prepare(request: RunRequest) -> Prepared:
     return Prepared(request, proto_cls, protocol, settings, bench, text, interlocks, liquid, sim_bench)
 
 
-def _operator_for(prepared: Prepared, operator: Operator | None) -> Operator:
+def _operator_for(prepared: Prepared, operator: Operator | None, instruments=None) -> Operator:
+    """Who performs the operator's steps: the given operator; the simulated bench's world
+    (in-process, or a served bench's ``simulated-world`` link); nobody with --yes; a person."""
     if operator is not None:
         return operator
     if prepared.sim_bench is not None:
         return SimulatedOperator(prepared.sim_bench)
+    from capillab.drivers.interfaces import WorldActions
+
+    world = next((i for i in (instruments.by_name.values() if instruments else ())
+                  if isinstance(i, WorldActions)), None)
+    if world is not None:
+        return WorldOperator(world)
     return AutoOperator() if prepared.request.assume_yes else TerminalOperator()
 
 
@@ -172,7 +180,7 @@ def execute(prepared: Prepared, operator: Operator | None = None, listeners=(),
                 return Outcome(path, "failed", reason, protocol_cls=proto_cls)
             ids = instruments.identities()
             ctx = RunContext(instruments, recorder, prepared.settings, prepared.bench.sample,
-                             operator=_operator_for(prepared, operator), simulated=bool(req.sim),
+                             operator=_operator_for(prepared, operator, instruments), simulated=bool(req.sim),
                              max_sample_gap=float(prepared.settings.get("max_sample_gap", 0.1)))
             ctx.interlocks = prepared.interlocks
             ctx.listeners.extend(listeners)

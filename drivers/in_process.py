@@ -6,7 +6,8 @@ drivers never import the simulators. A served bench (``capillab sim serve``) rea
 capillab's own small link instead, named by ``url`` in the bench file (``tcp://127.0.0.1:PORT``):
 real cameras and DAQ cards speak vendor SDKs, not a byte protocol, so the link is ours. Its
 requests are ASCII lines ending in LF (``*IDN?``, ``GRAB``, ``START rate block``,
-``READ timeout``, ``READ1``, ``STOP``); each reply is a header line ``OK <json>`` or
+``READ timeout``, ``READ1``, ``STOP``, and for the bench's world ``ACT action {json params}``);
+each reply is a header line ``OK <json>`` or
 ``ERR <json>`` (kind timeout, connection or value, and a message), then ``bytes`` binary bytes
 when the header names them: float32 grey levels (``shape`` [h, w]) for a frame, float64 volts
 (``shape`` [channels, n]) for a block, little-endian, row major.
@@ -22,7 +23,7 @@ from capillab.quantities import Q
 
 from .camera import Frame
 from .errors import ConnectionFailed, InstrumentTimeout, ProtocolError
-from .interfaces import BufferedInput, Camera
+from .interfaces import BufferedInput, Camera, WorldActions
 from .registry import STOP_INPUT, DriverSpec, InstrumentConfig
 from .transport import open_transport, parse_url
 from .voltage_input import Block
@@ -42,6 +43,17 @@ class _SimulatedConfig(InstrumentConfig):
 
 class SimulatedAIConfig(_SimulatedConfig):
     channels: str = ""
+
+
+class SimulatedWorldConfig(InstrumentConfig):
+    url: str
+    timeout: Q("s", gt=0, le=60) = 5.0
+
+    @field_validator("url")
+    @classmethod
+    def _url(cls, url):
+        parse_url(url)
+        return url
 
 
 class SimulatedCameraConfig(_SimulatedConfig):
@@ -130,6 +142,26 @@ class LinkedInput:
             self.link.close()
 
 
+class LinkedWorld:
+    """A served simulated bench's world: it performs the operator's steps when told."""
+
+    def __init__(self, link: _Link):
+        self.link, self.name = link, link.name
+
+    def perform(self, action: str, params: dict) -> None:
+        self.link.request(f"ACT {action} {json.dumps(params)}")
+
+    def identity(self) -> dict:
+        return self.link.request("*IDN?")[0]["identity"]
+
+    def close(self) -> None:
+        self.link.close()
+
+
+def _build_world(config, name, deps, env):
+    return LinkedWorld(_Link(open_transport(config.url, name=name, timeout=config.timeout), name))
+
+
 def _build(config, name, deps, env):
     if config.url is not None:
         link = _Link(open_transport(config.url, name=name, timeout=config.timeout), name)
@@ -151,3 +183,5 @@ SPEC_CAMERA = DriverSpec("simulated-camera", SimulatedCameraConfig, _build, (Cam
                          simulator="camera", description="simulated back-lit side camera (in-process, or a served "
                                                          "bench's link)",
                          in_process=True)
+SPEC_WORLD = DriverSpec("simulated-world", SimulatedWorldConfig, _build_world, (WorldActions,),
+                        description="a served simulated bench's world, performing the operator's steps")

@@ -171,6 +171,14 @@ class HarmonicDrive(Protocol):
 
 
 @runtime_checkable
+class WorldActions(Protocol):
+    """A served simulated bench's world, which performs the operator's steps itself (dispense,
+    hang a mass, release the shuttle) when told: ``action`` and its parameters (SI)."""
+
+    def perform(self, action: str, params: dict) -> None: ...
+
+
+@runtime_checkable
 class Camera(Protocol):
     def grab(self): ...                   # -> camera.Frame with timestamp and pixel size
 

@@ -81,6 +81,7 @@ REGISTRY: dict[str, str] = {
     "opencv-camera": "camera:SPEC_OPENCV",
     "folder-camera": "camera:SPEC_FOLDER",
     "simulated-camera": "in_process:SPEC_CAMERA",
+    "simulated-world": "in_process:SPEC_WORLD",
     "vaisala-hmt330": "vaisala_hmt:SPEC",
     "alicat-mc": "alicat:SPEC",
     "optical-lever": "optical_lever:SPEC",

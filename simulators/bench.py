@@ -126,6 +126,10 @@ class SimulatedBench(BenchFaults):
             server = TcpServer(ObjectLink(obj, name), host=host)
             self.servers.append(server)
             entry["url"] = server.url
+        if "roles" in self.config:       # a bench (not one instrument): its world performs the steps
+            server = TcpServer(ObjectLink(_WorldLink(self), "world"), host=host)
+            self.servers.append(server)
+            self.config["instruments"]["world"] = {"driver": "simulated-world", "url": server.url}
 
     def act(self, action: str, **params) -> None:
         """An operator action performed by the world (release the shuttle, hang a mass...)."""
@@ -689,6 +693,19 @@ class SimulatedBench(BenchFaults):
         bench = cls(_BoxWorld(box), [server], config)
         bench.instrument = inst
         return bench
+
+
+class _WorldLink:
+    """The world of a served bench, as simulators.object_link serves it (``ACT``, ``*IDN?``)."""
+
+    def __init__(self, bench):
+        self.bench = bench
+
+    def act(self, action: str, **params) -> None:
+        self.bench.act(action, **params)
+
+    def identity(self) -> dict:
+        return {"instrument": "world", "kind": f"simulated {self.bench.config['bench']['name']} bench's world"}
 
 
 class _BoxWorld:

@@ -138,8 +138,46 @@ class LateralWorld:
     def advance(self) -> None:
         self.advance_to(self.now())
 
+    #: an idle span longer than IDLE_SPAN (s) is crossed in steps of 2**COARSE_DOUBLINGS fine
+    #: steps (51 ms), all but its last FINE_TAIL
+    IDLE_SPAN, COARSE_DOUBLINGS, FINE_TAIL = 1.0, 8, 0.5
+
+    @property
+    def COARSE(self) -> float:
+        return self.cfg.dt * 2 ** self.COARSE_DOUBLINGS
+
+    def _coarse_propagator(self):
+        """The zero-order-hold propagator over a coarse step, from the fine one by doubling
+        (E_2n = E_n E_n, Phi_2n = Phi_n + E_n Phi_n): a direct matrix exponential of the stiff
+        system over 51 ms costs a second."""
+        if getattr(self, "_coarse", None) is None:
+            E, b = self.E.copy(), self.Phi[:, self.iv].copy()
+            for _ in range(self.COARSE_DOUBLINGS):
+                b = b + E @ b
+                E = E @ E
+            self._coarse = (E, b)
+        return self._coarse
+
+    def _cross_idle_span(self, target: float) -> None:
+        """A served bench left alone: cross the span up to FINE_TAIL before ``target`` in COARSE
+        steps while the stage rests (the linear part exact, the meniscus's small nonlinear
+        remainder held over each step), so the first reply after an idle spell is not late;
+        the last FINE_TAIL is left to the fine steps, which sensors sample."""
+        end = target - self.FINE_TAIL
+        if end - self.t < self.IDLE_SPAN or self.stage.moving(self.t) or self.stage.moving(end):
+            return
+        E, b = self._coarse_propagator()
+        m = self.cfg.shuttle_mass
+        for _ in range(int((end - self.t) / self.COARSE)):
+            e = self.shift(self.t)
+            u = (self.kc * e + float(self._remainder(self.X[self.ix], e)) + self.extra_force) / m
+            self.X = E @ self.X + b * u
+            self.t += self.COARSE
+            self.history.append(self.t, x=float(self.X[self.ix]), e=e)
+
     def advance_to(self, target: float) -> None:
         with self.lock:
+            self._cross_idle_span(target)
             dt, m = self.cfg.dt, self.cfg.shuttle_mass
             n_total = int(math.floor((target - self.t) / dt + 1e-9))
             while n_total > 0:

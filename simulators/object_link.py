@@ -19,6 +19,8 @@ Requests are ASCII lines ending in LF. Each reply is one header line, ``OK <json
                        "bytes": n}`` + n bytes of float64 volts, channel major
 ``READ1``              ``OK {"values": [...]}``: one immediate sample of every channel
 ``STOP``               ``OK {}``
+``ACT action {json}``  ``OK {}``: the bench's world performs an operator's step (release the
+                       shuttle, hang a mass: ``SimulatedBench.act``)
 =====================  ==========================================================================
 
 Times (``timestamp``, ``t0``) are the serving process's monotonic clock, which on Linux is the
@@ -97,6 +99,10 @@ class ObjectLink:
                             "channels": list(b.channels)}, data.tobytes())
             if word == "READ1":
                 return _ok({"values": [float(v) for v in inst.read()]})
+            if word == "ACT" and args:
+                action, _, text = line.split(None, 1)[1].partition(" ")
+                inst.act(action, **(json.loads(text) if text.strip() else {}))
+                return _ok({})
             if word == "STOP":
                 inst.stop()
                 return _ok({})
@@ -104,6 +110,6 @@ class ObjectLink:
             return _err("timeout", str(exc))
         except ConnectionError as exc:
             return _err("connection", str(exc))
-        except (ValueError, RuntimeError, AttributeError) as exc:
+        except (ValueError, RuntimeError, AttributeError, TypeError) as exc:
             return _err("value", f"{type(exc).__name__}: {exc}")
         return _err("value", f"unknown request {line!r}")

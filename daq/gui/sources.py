@@ -7,11 +7,12 @@ Every trace is decimated for display only (``decimate``); the run file keeps eve
 from __future__ import annotations
 
 import threading
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from capillab import clock
 
 REFERENCE = "reference-frame"      # EventKind.REFERENCE_FRAME: the run's first frame is dry
 
@@ -87,7 +88,7 @@ class LiveSource:
                 self._events.append(LiveEvent(t, payload["kind"], payload.get("cycle", -1),
                                               payload.get("detail", "")))
         elif kind == "progress":
-            now = time.monotonic()
+            now = clock.now()
             if self._progress_t0 is None:
                 self._progress_t0 = (now, payload["done"])
             self.progress = (payload["done"], payload["total"], payload["what"], now)
@@ -155,11 +156,11 @@ class LiveSource:
             return None
         done, total, _, now = self.progress
         if self._planned_eta is not None:
-            return max(self._planned_eta - (time.monotonic() - now), 0.0)
+            return max(self._planned_eta - (clock.now() - now), 0.0)
         t0, done0 = self._progress_t0
         if done <= done0 or total <= 0:
             return None
-        rate = (done - done0) / max(time.monotonic() - t0, 1e-9)
+        rate = (done - done0) / max(clock.now() - t0, 1e-9)
         return max(total - done, 0) / rate
 
 
