@@ -7,7 +7,7 @@ table of which driver provides which capability.
 """
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -209,11 +209,30 @@ class OpticalLever(Protocol):
                   stiffness_std: float | None = None, source: str = "") -> None: ...
 
 
+class MassReading(NamedTuple):
+    """A balance reading: ``mass`` in kg, ``stable`` as the balance flags it, and the number
+    and unit exactly as the balance sent them."""
+
+    mass: float
+    stable: bool
+    value: float
+    unit: str
+
+
+@runtime_checkable
+class Balance(Protocol):
+    """A weighing balance (Mettler Toledo MT-SICS): the mass in kg and whether the balance
+    calls it stable; ``stable=True`` waits for a stable weight."""
+
+    def read_mass(self, stable: bool = False) -> MassReading: ...
+    def zero(self) -> None: ...
+
+
 CAPABILITIES: tuple[type, ...] = (
     Positioner, Referenceable, TravelLimited, Servoed, Stoppable, EmergencyStoppable,
     DisplacementSensor, ForceSensor,
     BeamForceSensor, ChannelForceSensor, ChannelDisplacementSensor, RatedForceSensor, Tareable, BufferedInput, StoredAcquisition, Waveform, HarmonicDrive, Camera,
-    HumiditySensor, FlowController, OpticalLever,
+    HumiditySensor, FlowController, OpticalLever, Balance,
 )
 
 

@@ -85,6 +85,7 @@ REGISTRY: dict[str, str] = {
     "alicat-mc": "alicat:SPEC",
     "optical-lever": "optical_lever:SPEC",
     "microphone": "microphone:SPEC",
+    "mettler-sics": "mettler_sics:SPEC",
 }
 
 
