@@ -9,6 +9,7 @@ import numpy as np
 
 from capillab.drivers.errors import InstrumentError
 from capillab.drivers.interfaces import (
+    Balance,
     BufferedInput,
     Camera,
     DisplacementSensor,
@@ -63,6 +64,8 @@ def readings_of(inst, caps: tuple[type, ...]) -> dict:
         out["temperature"] = _reading(temperature, "K")
     if FlowController in caps:
         out["flow"] = _reading(inst.flow(), "m^3/s")
+    if Balance in caps:
+        out["mass"] = _reading(inst.read_mass().mass, "kg")
     for key, r in out.items():
         if not math.isfinite(r["value"]):
             raise InstrumentError("instrument", f"invalid reading {key} = {r['value']}")

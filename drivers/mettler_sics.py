@@ -125,7 +125,9 @@ class MettlerSICS:
         self.t.write(command.encode("ascii") + b"\r\n")
 
     def _read(self, command: str, overall: float | None = None) -> str:
-        raw = self.t.read_until(b"\r\n", overall=overall) if overall else self.t.read_until(b"\r\n")
+        # a balance stays silent while it waits for stability: no idle limit shorter than that
+        raw = (self.t.read_until(b"\r\n", idle=overall, overall=overall) if overall
+               else self.t.read_until(b"\r\n"))
         try:
             return raw.decode("ascii")
         except UnicodeDecodeError:

@@ -58,6 +58,7 @@ INSTRUMENTS = {
     "keysight-34461a": "Keysight 34461A digital multimeter, SCPI (tcp, VISA TCPIP::...::SOCKET)",
     "vaisala-hmt330": "Vaisala HMT330 humidity transmitter in a humidity box (serial: pty, or tcp)",
     "alicat-mc": "Alicat MC mass-flow controller, unit A, on a humidity box's wet line (serial: pty, or tcp)",
+    "mettler-balance": "Mettler Toledo 620 g / 1 mg balance, MT-SICS (serial: pty, or tcp)",
 }
 
 
@@ -148,6 +149,9 @@ class SimulatedBench(BenchFaults):
             return cls._shock(host, parts, name, world_config)
         if name in ("contact-angle-hysteresis", "gripper-feeding"):
             return cls._gripper(name, host, parts)
+        if name == "mettler-balance":
+            from .balance_bench import single
+            return single(cls, listen, host, parts)
         wc = dict(world_config or {})
         nominal_beam = wc.pop("nominal_beam_stiffness", PullOffWorldConfig.beam_stiffness)
         wc.setdefault("beam_stiffness", parts.draw("beam_stiffness", nominal_beam))
