@@ -15,7 +15,7 @@ def add_parser(sub) -> None:
     m.add_argument("--reference", help="dry reference image of the same view")
     m.add_argument("--scale", help="pixel size (m per pixel, or with units: 2um)")
     m.add_argument("--calibration", help="calibration file from 'capillab image calibrate --save'")
-    m.add_argument("--mode", choices=["bridge", "sessile", "tube", "pendant"], default="bridge")
+    m.add_argument("--mode", choices=["bridge", "sessile", "tube", "pendant", "slope"], default="bridge")
     m.add_argument("--json", action="store_true")
     m.set_defaults(func=cmd_measure)
     c = isub.add_parser("calibrate", help="pixel size from a slip-gauge image")
@@ -61,8 +61,11 @@ def cmd_measure(args) -> int:
         try:
             for label, frame in frames(path):
                 try:
-                    r = _tube(frame, size) if args.mode == "tube" else m.measure(frame, ref, mode=args.mode,
-                                                                                 pixel_size=size)
+                    if args.mode == "slope":
+                        r = _slope(frame, size)
+                    else:
+                        r = _tube(frame, size) if args.mode == "tube" else m.measure(frame, ref, mode=args.mode,
+                                                                                     pixel_size=size)
                 except ValueError as exc:
                     why = _one_line(exc)
                     r = {"valid": False, "flags": [why], "reason": why}
@@ -85,6 +88,11 @@ def cmd_measure(args) -> int:
                       f"above the bath; angle {r['contact_angle']:.2f} +- {r['contact_angle_std']:.2f} deg"
                       + (f"; flags: {', '.join(r['flags'])}" if r["flags"] else ""))
                 continue
+            if r.get("mode") == "slope":
+                print(f"{r['image']}: slope {r['angle']:.2f} +- {r['angle_std']:.2f} deg ({r['face']} face), "
+                      f"crest x {r['crest_x_px']:.2f} px, toe x {r['toe_x_px']:.2f} px, area {r['area_px2']:.1f} px^2"
+                      + (f"; flags: {', '.join(r['flags'])}" if r["flags"] else ""))
+                continue
             if r.get("mode") == "pendant":
                 print(f"{r['image']}: hanging drop h {r['height']:.6g} {r['units']['height']}, h/d "
                       f"{r['height_ratio']:.4f} +- {r['height_ratio_std']:.4f}; angle at the gripper left "
@@ -105,6 +113,14 @@ def _tube(frame, pixel_size):
     from capillab.analysis.image.tube import measure_tube
 
     return measure_tube(frame, pixel_size)
+
+
+def _slope(frame, pixel_size):
+    from capillab.analysis.image.slope import measure_slope
+
+    r = measure_slope(frame, pixel_size)
+    r.pop("profile_px")
+    return r
 
 
 def _one_line(exc: Exception, limit: int = 200) -> str:
