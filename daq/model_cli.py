@@ -170,6 +170,34 @@ def model_sphere_plane(args) -> dict:
                             "israelachvili_force": "N"})
 
 
+def model_pair(args) -> dict:
+    """Capillary force between two grains (analysis.pair_forces; Lambert 2010 eq. 6.13 for
+    ``--law soulie``): --radius, --radius2 (default: --radius), --volume, --angle-sphere (both
+    grains), --surface-tension or --liquid, --gap (a range allowed)."""
+    from capillab.analysis.pair_forces import MODELS as LAWS
+    from capillab.analysis.pair_forces import pair_forces
+
+    law = args.law or "soulie"
+    if law not in LAWS:
+        raise ConfigError(f"--law must be one of {', '.join(LAWS)}, got {law!r}")
+    r1 = _q(args, "radius", "m", gt=0)
+    r2 = _q(args, "radius2", "m", gt=0) if args.radius2 is not None else r1
+    V = _q(args, "volume", "m^3", gt=0)
+    g = _gamma(args)
+    theta = _angle_rad(args, "angle_sphere", default=0.0, high=89.9)
+    gaps = np.asarray(_gaps(args), dtype=float)
+    out = pair_forces(r1, r2, gaps, V, theta, g, model=law)
+    rows = [{"gap": float(d), "force": float(f), "rupture_distance": float(dr), "bonded": bool(b), "law": law}
+            for d, f, dr, b in zip(gaps, out.force, np.broadcast_to(out.rupture_distance, gaps.shape), out.bonded)]
+    return _collapse(rows, {"gap": "m", "force": "N", "rupture_distance": "m"})
+
+
+def model_soulie(args) -> dict:
+    """Soulie's empirical law (Lambert 2010, eq. 6.13): ``model pair --law soulie``."""
+    args.law = "soulie"
+    return model_pair(args)
+
+
 def _solids(args):
     from capillab.analysis import nonpinned
 
@@ -334,6 +362,8 @@ MODELS = {
     "lateral-map": (model_lateral_map, "the tau_d map over an (alpha, m~) grid"),
     "kelvin-voigt": (model_kelvin_voigt, "axial k, b, m of a pinned bridge"),
     "lateral-stiffness": (model_lateral_stiffness, "lateral stiffness of circular or square pads"),
+    "pair": (model_pair, "capillary force between two grains (--law soulie, sphere-sphere, israelachvili, table)"),
+    "soulie": (model_soulie, "Soulie's empirical sphere/sphere law (Lambert 2010, eq. 6.13)"),
 }
 
 
@@ -342,7 +372,7 @@ def add_parser(sub) -> None:
     m.add_argument("model", choices=sorted(MODELS))
     for opt in ("radius", "gap", "volume", "surface-tension", "angle-sphere", "angle-plane",
                 "alpha", "mass-ratio", "viscosity", "density", "size", "shift", "liquid", "out",
-                "solid", "half-angle", "tip-radius", "lower", "cavity-angle", "cavity-radius"):
+                "solid", "half-angle", "tip-radius", "lower", "cavity-angle", "cavity-radius", "radius2", "law"):
         m.add_argument(f"--{opt}")
     m.add_argument("--shape", choices=["circle", "square"], default="circle")
     m.add_argument("--json", action="store_true")
@@ -353,7 +383,8 @@ def run_model(args) -> int:
     from .output import print_json
 
     func, _ = MODELS[args.model]
-    if args.model in ("bridge", "sphere-plane", "meniscus", "kelvin-voigt", "lateral-stiffness") and args.gap is None:
+    if args.model in ("bridge", "sphere-plane", "meniscus", "kelvin-voigt", "lateral-stiffness", "pair",
+                      "soulie") and args.gap is None:
         raise ConfigError(f"model {args.model}: --gap is required")
     if args.model in ("lateral-damping", "lateral-map") and (args.alpha is None or args.mass_ratio is None):
         raise ConfigError(f"model {args.model}: --alpha and --mass-ratio are required")
