@@ -59,19 +59,25 @@ class FunctionGenerator:
         self.t.write(cmd.encode() + b"\n")
         return self.t.read_until(b"\n").decode("ascii", "replace").strip()
 
-    def error(self) -> tuple[int, str]:
+    def error(self, after: bytes | None = None) -> tuple[int, str]:
+        """Pop one ``SYST:ERR?`` entry. ``after``: the setting this check follows; a reply that
+        does not parse is then reported against that setting (its outcome is what is unknown)."""
         reply = self.query("SYST:ERR?")
         code, _, message = reply.partition(",")
         try:
             return int(code), message.strip().strip('"')
         except ValueError:
-            raise ProtocolError(self.name, "SYST:ERR? reply does not start with a code", b"SYST:ERR?\n",
+            what = "SYST:ERR? reply does not start with a code"
+            if after is not None:
+                what = (f"{after.decode('ascii', 'replace').strip()}: the SYST:ERR? that follows it "
+                        "does not start with a code, so whether it was accepted is unknown")
+            raise ProtocolError(self.name, what, after if after is not None else b"SYST:ERR?\n",
                                 reply.encode()) from None
 
     def send(self, cmd: str) -> None:
         raw = cmd.encode() + b"\n"
         self.t.write(raw)
-        code, message = self.error()
+        code, message = self.error(after=raw)
         if code:
             raise CommandRejected(self.name, f"SCPI error {code}: {message}", raw,
                                   f'{code:+d},"{message}"'.encode(), code=code)
@@ -130,8 +136,14 @@ class FunctionGenerator:
         self._function = function
 
     def function(self) -> str:
+        """``FUNC?`` as one of FUNCTIONS' names; any other reply (``ERROR``, a function this
+        driver does not drive, garbled bytes) is a ProtocolError naming it."""
         reply = self.query("FUNC?")
-        return {v: k for k, v in FUNCTIONS.items()}.get(reply, reply.lower())
+        names = {v: k for k, v in FUNCTIONS.items()}
+        if reply.upper() not in names:
+            raise ProtocolError(self.name, f"FUNC? reply is not one of {', '.join(names)}", b"FUNC?\n",
+                                reply.encode())
+        return names[reply.upper()]
 
     def set_frequency(self, hz: float) -> None:
         self.check(self._function, frequency=hz)
