@@ -7,9 +7,14 @@ from the driver.
 - Set commands take the axis letter and the value with or without a space: ``MOV A10``
   (devPIE816.cc: ``"MOV #%.*f"`` with ``#`` the axis letter) and ``MOV A 10`` (PIPython's
   command formatter).
-- Commands (PIPython gcs2commands GCSFUNCTIONS['E-816']): MOV, MVR, MOV?, SVA, SVR, SVA?,
-  POS?, ONT?, SVO, SVO?, VOL?, OVF?, *IDN?, ERR? and #24 (StopAll). No FRF, no #5/#7, no
-  STP, no VEL: they get no reply and error 2, like any unknown command.
+- Commands (E-816 manual PZ116E, and PIPython gcs2commands GCSFUNCTIONS['E-816']): MOV, MVR,
+  MOV?, SVA, SVR, SVA?, POS?, ONT?, SVO, SVO?, VOL?, OVF?, *IDN?, ERR?, #24 (StopAll), and the
+  ones a generic client asks first: SAI? (``A``), HLP? (the commands served, one per line,
+  multi-line like GCS 2: a space before every LF but the last, assumed for GCS 1), BDR/BDR?
+  (baud rate, 115200; only the standard rates 9600..115200), DCO/DCO? (drift compensation
+  flag), AVG/AVG? (sensor averaging, 1..255 samples, assumed range), SCH/SCH? (the channel an
+  E-816 network addresses: this one, ``A``). No FRF, no #5/#7, no STP, no VEL, no macros (MAC),
+  no wave table (SWT/WTO), no SPA/WPA: they get no reply and error 2, like any unknown command.
 - Physics: the piezo's stroke follows the output voltage (``um_per_volt``) minus a load
   (``load_um``, 0 by default). Closed loop moves settle in ``settle`` s; when the target
   needs a voltage beyond the output range the amplifier saturates: OVF? 1, ONT? 0.
@@ -27,7 +32,11 @@ import numpy as np
 
 _NUM = r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?"
 _SET = re.compile(rf"^([A-Za-z])\s*({_NUM})$")
-_QUERIES = ("POS?", "MOV?", "ONT?", "SVO?", "SVA?", "VOL?", "OVF?")
+_QUERIES = ("POS?", "MOV?", "ONT?", "SVO?", "SVA?", "VOL?", "OVF?", "DCO?")
+#: what HLP? lists: every command served
+COMMANDS = ["*IDN?", "AVG", "AVG?", "BDR", "BDR?", "DCO", "DCO?", "ERR?", "HLP?", "MOV", "MOV?", "MVR",
+            "ONT?", "OVF?", "POS?", "SAI?", "SCH", "SCH?", "SVA", "SVA?", "SVO", "SVO?", "SVR", "VOL?", "#24"]
+BAUD_RATES = (9600, 19200, 38400, 57600, 115200)
 
 
 class PIE816Sim:
@@ -42,6 +51,9 @@ class PIE816Sim:
         self.vrange = voltage_range
         self.axis = axis
         self.load_um = 0.0            # a static load the piezo must push against
+        self.baud = 115200
+        self.drift_compensation = False
+        self.averaging = 1
         self.servo = False
         self.target = 0.0             # closed-loop target, um
         self.volts = 0.0              # open-loop output, V
@@ -119,12 +131,20 @@ class PIE816Sim:
         if cmd == "ERR?":
             code, self.error = self.error, 0
             return str(code)
+        if cmd in ("SAI?", "SCH?"):
+            return self.axis
+        if cmd == "HLP?":
+            return " \n".join(["The following commands are valid:"] + COMMANDS + ["end of help"])
+        if cmd in ("BDR?", "AVG?"):
+            return str(self.baud if cmd == "BDR?" else self.averaging)
+        if cmd in ("BDR", "AVG", "SCH"):
+            return self._setting(cmd, rest)
         if cmd in _QUERIES:
             if rest and rest.upper() != self.axis:
                 self._err(15)
                 return None
             return self._query(cmd)
-        if cmd in ("MOV", "MVR", "SVO", "SVA", "SVR"):
+        if cmd in ("MOV", "MVR", "SVO", "SVA", "SVR", "DCO"):
             m = _SET.match(rest)
             if not m:
                 self._err(1)
@@ -137,6 +157,28 @@ class PIE816Sim:
         self._err(2)
         return None
 
+    def _setting(self, cmd: str, rest: str):
+        """BDR <rate>, AVG <n>, SCH <channel>: silent; a bad value sets error 17 (1: syntax)."""
+        if cmd == "SCH":
+            if rest.upper() != self.axis:
+                self._err(15)
+            return None
+        if not re.fullmatch(r"\d+", rest):
+            self._err(1)
+            return None
+        v = int(rest)
+        if cmd == "BDR":
+            if v not in BAUD_RATES:
+                self._err(17)
+                return None
+            self.baud = v
+        else:
+            if not 1 <= v <= 255:
+                self._err(17)
+                return None
+            self.averaging = v
+        return None
+
     def _query(self, cmd: str) -> str:
         if cmd == "POS?":
             return f"{self._pos() + self.rng.normal(0, 1e-4):.4f}"
@@ -146,10 +188,17 @@ class PIE816Sim:
             return f"{self.volts:.4f}"
         if cmd == "VOL?":
             return f"{self._output():.4f}"
-        flag = {"ONT?": self._on_target, "SVO?": lambda: self.servo, "OVF?": self._overflow}[cmd]()
+        flag = {"ONT?": self._on_target, "SVO?": lambda: self.servo, "OVF?": self._overflow,
+                "DCO?": lambda: self.drift_compensation}[cmd]()
         return str(int(bool(flag)))
 
     def _set(self, cmd: str, v: float) -> None:
+        if cmd == "DCO":
+            if v not in (0, 1):
+                self._err(17)
+                return
+            self.drift_compensation = bool(v)
+            return
         if cmd == "SVO":
             if v not in (0, 1):
                 self._err(17)

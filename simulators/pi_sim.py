@@ -10,7 +10,9 @@ error 5, beyond the travel range or the soft limits NLM/PLM error 7; NLM/PLM out
 travel range or crossing each other give error 27 (PIPython gcserror: "Soft limit out of
 range"; which code a real controller uses for crossed limits is assumed); STP and #24 stop
 the axis and the wave generator and set error 10. ``SPA? 1 0x0E000200`` answers the servo
-update time (PIPython pitools getservotime).
+update time (PIPython's getservotime asks it once ``HLP?`` lists ``SPA``); ``SPA``/``SPA?`` serve the
+parameters ``HPA?`` lists (PARAMETERS), ``HLP?`` lists every command served (COMMANDS, plus
+WAVE_COMMANDS on the E-709).
 
 Daisy chain (C-863 manual MS249E, section 8.3): a line ``<target> [<sender> ]<command>``
 is answered only by the controller with that address, every reply line starting
@@ -30,17 +32,24 @@ MODELS = {
               "axes": ["A"], "unit": 1e-6, "needs_reference": False, "stage": "P-528.ZCD"},
 }
 
+#: what ``HLP?`` lists: every command this simulator serves (set and query forms both), and
+#: nothing else (GCS 2.0 manual MS163E, HLP? "lists the commands the controller supports")
 COMMANDS = ["*IDN?", "CSV?", "ERR?", "FRF", "FRF?", "HLP?", "HLT", "HPA?", "MOV", "MOV?", "MVR",
-            "NLM", "NLM?", "ONT?", "PLM", "PLM?", "POS?", "SAI?", "SPA?", "STP", "SVO", "SVO?",
+            "NLM", "NLM?", "ONT?", "PLM", "PLM?", "POS?", "SAI?", "SPA", "SPA?", "STP", "SVO", "SVO?",
             "TMN?", "TMX?", "VEL", "VEL?", "#5", "#7", "#24"]
-PARAMETERS = [
-    "0x7000000=0\t1\tINT\tMotorcontroller\tServo mode at power-up",
-    "0x15=0\t1\tFLOAT\tMotorcontroller\tMaximum travel in positive direction",
-    "0x30=0\t1\tFLOAT\tMotorcontroller\tMaximum travel in negative direction",
-    "0x49=0\t1\tFLOAT\tMotorcontroller\tClosed-loop velocity",
-    "0x0E000200=0\t1\tFLOAT\tMotorcontroller\tServo update time",
-]
+#: the wave generator (E-709 only; the C-863 has none and answers error 2)
+WAVE_COMMANDS = ["WAV", "WAV?", "WGC", "WGC?", "WGO", "WGO?", "WSL", "WSL?", "WTR", "WTR?"]
 SERVO_UPDATE_TIME = 0x0E000200
+#: HPA? rows (MS163E HPA?: ``<PamID>=TAB<CmdLevel>TAB<MaxItem>TAB<DataType>TAB<FunctionGroup>TAB
+#: <Description>``); what SPA/SPA? read and write. ``writable`` False: SPA answers error 60
+#: ("Protected parameter", assumed code); values in the controller's unit (mm, um)
+PARAMETERS = {
+    0x07000000: ("INT", "Servo mode at power-up", True),
+    0x15: ("FLOAT", "Maximum travel in positive direction", False),
+    0x30: ("FLOAT", "Maximum travel in negative direction", False),
+    0x49: ("FLOAT", "Closed-loop velocity", True),
+    SERVO_UPDATE_TIME: ("FLOAT", "Servo update time", False),
+}
 #: servo update time (s): C-863.11 50 us is PIPython's SERVOTIMES preset; E-709 assumed
 SERVO_TIMES = {"C-863": 50e-6, "E-709": 50e-6}
 _CONTROL = {0x05: "#5", 0x07: "#7", 0x18: "#24"}
@@ -65,7 +74,8 @@ class PIGCSSim:
         self._referencing = False
         self._inbuf = b""
         self.waves: dict[int, dict] = {}
-        self.wave_gen = {"table": 1, "cycles": 0, "rate": 1, "running": False, "t0": 0.0}
+        self.wave_gen = {"table": 1, "cycles": 0, "rate": 1, "interpolation": 0, "running": False, "t0": 0.0}
+        self.servo_at_power_up = 0
         self.servo_cycle = SERVO_TIMES.get(model, 50e-6)
         self.soft = [axis_obj.low, axis_obj.high]        # NLM / PLM in m
         self.chained = False          # on a DaisyChainSim: unaddressed lines are ignored
@@ -160,23 +170,80 @@ class PIGCSSim:
             pairs.append((a, float(v)))
         return pairs
 
-    def _spa(self, args):
-        """``SPA? <item> <param>``: only the servo update time is known here."""
-        if len(args) != 2:
+    def commands(self) -> list[str]:
+        """What HLP? lists: the commands this model serves."""
+        return COMMANDS + ([] if self.model == "C-863" else WAVE_COMMANDS)
+
+    def _param_value(self, param: int) -> float:
+        ax, u = self.axis, self.unit
+        return {0x07000000: lambda: float(self.servo_at_power_up), 0x15: lambda: ax.high / u,
+                0x30: lambda: -ax.low / u, 0x49: lambda: ax.velocity / u,
+                SERVO_UPDATE_TIME: lambda: self.servo_cycle}[param]()
+
+    def _param_pairs(self, args, values: bool):
+        """``SPA? [<item> <param>]...`` / ``SPA <item> <param> <value>...`` arguments."""
+        width = 3 if values else 2
+        if not args and not values:
+            return [(self.name, p, None) for p in PARAMETERS]
+        if len(args) % width:
             self._set_error(24)
             return None
-        try:
-            param = int(args[1], 0)
-        except ValueError:
-            self._set_error(1)
+        out = []
+        for i in range(0, len(args), width):
+            item, ptext = args[i], args[i + 1]
+            try:
+                param = int(ptext, 0)
+            except ValueError:
+                self._set_error(1)
+                return None
+            if item not in ("1", self.name):
+                self._set_error(15)
+                return None
+            if param not in PARAMETERS:
+                self._set_error(54)
+                return None
+            value = None
+            if values:
+                if not _NUMBER.match(args[i + 2]):
+                    self._set_error(1)
+                    return None
+                value = float(args[i + 2])
+            out.append((item, param, value))
+        return out
+
+    def _spa(self, args):
+        """``SPA? [<item> <param>]...``: the parameters of PARAMETERS (all of them without args)."""
+        pairs = self._param_pairs(args, values=False)
+        if pairs is None:
             return None
-        if args[0] not in ("1", self.name):
-            self._set_error(15)
-            return None
-        if param != SERVO_UPDATE_TIME:
-            self._set_error(54)
-            return None
-        return f"{args[0]} 0x{param:X}={self.servo_cycle:.6e}"
+        rows = []
+        for item, param, _ in pairs:
+            kind = PARAMETERS[param][0]
+            v = self._param_value(param)
+            rows.append(f"{item} 0x{param:X}=" + (f"{int(v)}" if kind == "INT" else
+                                                  f"{v:.6e}" if param == SERVO_UPDATE_TIME else f"{v:.7f}"))
+        return rows
+
+    def _spa_set(self, args) -> None:
+        """``SPA <item> <param> <value>...``: writable parameters only (error 60 otherwise)."""
+        pairs = self._param_pairs(args, values=True)
+        if pairs is None:
+            return
+        for _, param, _value in pairs:
+            if not PARAMETERS[param][2]:
+                self._set_error(60)
+                return
+        for _, param, value in pairs:
+            if param == 0x07000000:
+                if value not in (0, 1):
+                    self._set_error(17)
+                    return
+                self.servo_at_power_up = int(value)
+            elif param == 0x49:
+                if value <= 0 or value * self.unit > 50e-3:
+                    self._set_error(17)
+                    return
+                self.axis.velocity = value * self.unit
 
     # --- wave generator -------------------------------------------------------------------
     def _wave_running(self, t: float) -> bool:
@@ -219,11 +286,16 @@ class PIGCSSim:
         if cmd == "SAI?":
             return list(self.spec["axes"])
         if cmd == "HLP?":
-            return ["The following commands are valid:"] + [f"{c}" for c in COMMANDS] + ["end of help"]
+            return ["The following commands are valid:"] + self.commands() + ["end of help"]
         if cmd == "HPA?":
-            return ["The following parameters are valid:"] + PARAMETERS + ["end of help"]
+            return (["The following parameters are valid:"]
+                    + [f"0x{p:X}=\t0\t1\t{kind}\tMotorcontroller\t{text}" for p, (kind, text, _) in PARAMETERS.items()]
+                    + ["end of help"])
         if cmd == "SPA?":
             return self._spa(args)
+        if cmd == "SPA":
+            self._spa_set(args)
+            return None
         if cmd in ("POS?", "MOV?", "ONT?", "SVO?", "FRF?", "VEL?", "TMN?", "TMX?", "NLM?", "PLM?"):
             axes = self._axes(args)
             if axes is None:
@@ -301,7 +373,7 @@ class PIGCSSim:
                     return None
                 ax.velocity = v * self.unit
             return None
-        if cmd in ("WAV", "WSL", "WGC", "WTR", "WGO", "WGO?") and self.model == "C-863":
+        if cmd in WAVE_COMMANDS and self.model == "C-863":
             self._set_error(2)
             return None
         if cmd == "WAV":
@@ -337,7 +409,33 @@ class PIGCSSim:
                 self._set_error(17)
                 return None
             self.wave_gen[key] = max(vals[1], 1) if cmd == "WTR" else vals[1]
+            if cmd == "WTR":
+                self.wave_gen["interpolation"] = vals[2]
             return None
+        if cmd in ("WSL?", "WGC?", "WTR?"):
+            if args and args != ["1"]:
+                self._set_error(15)
+                return None
+            g = self.wave_gen
+            return [{"WSL?": f"1={g['table']}", "WGC?": f"1={g['cycles']}",
+                     "WTR?": f"1={g['rate']} {g['interpolation']}"}[cmd]]
+        if cmd == "WAV?":
+            # WAV? <table> <param>: param 1 = the number of points in the table
+            if len(args) % 2 or not args:
+                self._set_error(24)
+                return None
+            rows = []
+            for tab, par in zip(args[::2], args[1::2]):
+                try:
+                    table, param = int(tab), int(par)
+                except ValueError:
+                    self._set_error(1)
+                    return None
+                if table not in self.waves or param != 1:
+                    self._set_error(17)
+                    return None
+                rows.append(f"{table} {param}={self.waves[table]['length']}")
+            return rows
         if cmd == "WGO":
             if len(args) != 2 or args[0] != "1":
                 self._set_error(24)
