@@ -221,7 +221,7 @@ class SimulatedBench(BenchFaults):
     @classmethod
     def _afm(cls, host, parts, world_config=None):
         from .daq_sim import SimulatedVoltageInput
-        from .humidity_sim import AlicatSim, BoxConfig, EnvironmentBox, HMT330Sim, PushPtyServer
+        from .humidity_sim import ALICAT_BAUD, AlicatSim, BoxConfig, EnvironmentBox, HMT330Sim, PushPtyServer
         from .nano_world import NanoWorld, NanoWorldConfig
 
         box = EnvironmentBox(BoxConfig(volume=2.5e-6, rh_wet=0.96), seed=parts.seed + 5)
@@ -234,6 +234,8 @@ class SimulatedBench(BenchFaults):
         hmt = PushPtyServer(HMT330Sim(box))
         dry = PtyServer(AlicatSim(box, "dry", "A"))
         wet = PtyServer(AlicatSim(box, "wet", "B"))
+        for mfc in (dry, wet):                     # the Alicat's factory rate, not the pty default
+            mfc.url = mfc.url.replace("baudrate=115200", f"baudrate={ALICAT_BAUD}")
         slpm = 1e-3 / 60.0
         config = {
             "bench": {"name": "afm", "simulated": True},
@@ -631,7 +633,7 @@ class SimulatedBench(BenchFaults):
     def _humidity_single(cls, world, name, listen, host, port):
         """One humidity instrument on its own box (simulators/humidity_sim.py); the box is the
         bench's world (``bench.world.box``), the instrument ``bench.instrument``."""
-        from .humidity_sim import AlicatSim, BoxConfig, EnvironmentBox, HMT330Sim
+        from .humidity_sim import ALICAT_BAUD, AlicatSim, BoxConfig, EnvironmentBox, HMT330Sim
 
         box = EnvironmentBox(BoxConfig())
         if name == "vaisala-hmt330":
@@ -643,6 +645,8 @@ class SimulatedBench(BenchFaults):
         server = PtyServer(inst) if not listen or listen == "pty" else TcpServer(inst, host, port)
         driver["url"] = (server.url if isinstance(server, PtyServer)
                          else f"serial+socket://{server.host}:{server.port}")
+        if name == "alicat-mc":                    # the Alicat's factory rate, not the pty default
+            driver["url"] = driver["url"].replace("baudrate=115200", f"baudrate={ALICAT_BAUD}")
         config = {"bench": {"name": name, "simulated": True}, "instruments": {name: driver}}
         bench = cls(_BoxWorld(box), [server], config)
         bench.instrument = inst

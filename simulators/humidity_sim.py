@@ -17,10 +17,11 @@ drivers):
 - ``AlicatSim``: an Alicat MC mass-flow controller. A line is ``<unit id><command><CR>``; only
   the unit with that ID answers (MC-Series manual p. 36, "Polling Mode"); the poll answers the
   data frame ``id pressure temperature vol-flow mass-flow setpoint gas [status]`` (Alicat IM
-  manual p. 10, "Data Format"); ``S<value>`` takes a floating-point setpoint and answers the
-  frame; ``HC`` holds the valve closed (status ``HLD``), ``C`` cancels (MC-Series manual p. 43;
-  Standard Devices manual Rev. 0, p. 32); ``VE`` the firmware; anything else ``?``. The flow
-  follows the setpoint with a first-order lag (assumed 50 ms).
+  manual p. 10, "Data Format"); setpoints, holds (``HP``/``HC``/``C``), gas select (``G<n>``,
+  ``??G*``), register reads and writes (``R122``, ``W46=8``), lock, tares and ``VE`` (MC-Series
+  manual p. 43 quick command guide; Standard Devices manual Rev. 0, p. 32); anything else
+  ``?``. The flow follows the setpoint with a first-order lag (assumed 50 ms). Factory serial
+  settings: 19200 baud 8N1 (``ALICAT_BAUD``).
 
 The HMT330's unprompted output (``R`` mode) goes out through the servers' ``tick()`` hook
 (simulators/server.py); ``PushPtyServer`` is a PtyServer that looks for it more often.
@@ -236,26 +237,98 @@ class HMT330Sim:
 SLPM = 1e-3 / 60.0
 
 
+#: Alicat's standard gas table (Mass Flow Gas Select, MC-Series manual gas list; numbers as
+#: ``G<number>`` takes them): number -> (short name, long name)
+ALICAT_GASES = {
+    0: ("Air", "Air"), 1: ("Ar", "Argon"), 2: ("CH4", "Methane"), 3: ("CO", "Carbon Monoxide"),
+    4: ("CO2", "Carbon Dioxide"), 5: ("C2H6", "Ethane"), 6: ("H2", "Hydrogen"), 7: ("He", "Helium"),
+    8: ("N2", "Nitrogen"), 9: ("N2O", "Nitrous Oxide"), 10: ("Ne", "Neon"), 11: ("O2", "Oxygen"),
+    12: ("C3H8", "Propane"), 13: ("nC4H10", "normal-Butane"), 14: ("C2H2", "Acetylene"),
+    15: ("C2H4", "Ethylene"), 16: ("iC4H10", "iso-Butane"), 17: ("Kr", "Krypton"), 18: ("Xe", "Xenon"),
+    19: ("SF6", "Sulfur Hexafluoride"), 20: ("C-25", "75% Argon / 25% CO2"),
+    21: ("C-10", "90% Argon / 10% CO2"), 22: ("C-8", "92% Argon / 8% CO2"),
+    23: ("C-2", "98% Argon / 2% CO2"), 24: ("C-75", "75% CO2 / 25% Argon"),
+    25: ("A-75", "75% Argon / 25% Helium"), 26: ("A-25", "75% Helium / 25% Argon"),
+    27: ("A1025", "90% Helium / 7.5% Argon / 2.5% CO2"), 28: ("Star29", "Stargon CS"),
+    29: ("P-5", "95% Argon / 5% Methane"),
+}
+#: factory default serial settings: 19200 baud, 8N1, unit ID A (Alicat IM/MC manuals,
+#: "Establishing Communication": default connection settings)
+ALICAT_BAUD = 19200
+#: registers served by ``R<n>`` / ``W<n>=<v>`` (Serial Primer; numbers as numat's client uses them):
+#: 21/22/23 loop P/D/I gains, 46 gas (low 9 bits), 85 loop type (2: PD2I), 91 streaming interval
+#: (ms), 122 loop control variable (37 mass flow, 36 volumetric flow, 34 absolute pressure)
+ALICAT_REGISTERS = {21: 100, 22: 5000, 23: 0, 46: 0, 85: 2, 91: 50, 122: 37}
+_LOOP_VARIABLES = (34, 36, 37, 38, 39)
+
+
 class AlicatSim:
+    """Alicat MC mass-flow controller (MC-Series manual pp. 36-43 and its quick serial command
+    guide, Standard Devices manual Rev. 0 p. 32, Serial Primer). Commands are case-insensitive,
+    ``<unit id><command><CR>``; the legacy ``$$`` prefix some clients put before a command
+    (numat's ``$$W46``, ``$$L``) is accepted and ignored. Served:
+
+    - poll (``A``): the data frame ``id pressure temperature vol-flow mass-flow setpoint gas
+      [HLD] [MOV] [LCK]``;
+    - setpoint: ``S<float>`` and the integer form ``<n>`` (64000 = full scale); ``LS`` reads it
+      (``id current requested 7 SLPM``, format assumed), ``LS <float>`` sets it;
+    - hold: ``HP`` holds the valve at its present position (the flow stays where it is), ``HC``
+      holds it closed, ``C`` cancels, ``H`` is the old form of ``HP``; each answers the frame;
+    - gas: ``G<number>`` selects a gas of ALICAT_GASES and answers the frame with its short
+      name (format assumed); ``??G*`` lists the table, one ``id G<nn> <short> <long>`` line each;
+    - registers: ``R<n>`` -> ``id nnn = value`` (the format numat's client parses), ``W<n>=<v>``
+      writes and answers the same; register 46's low 9 bits are the gas, 122 the control
+      variable (37: mass flow);
+    - ``V`` (tare flow) and ``PC`` (tare pressure) answer the frame; ``L``/``U`` lock and unlock
+      the front panel (``LCK`` in the frame); ``VE`` the firmware; ``??M*`` manufacturer lines;
+      ``@=<id>`` changes the unit ID (answers the frame under the new ID).
+
+    Refused with ``?``: streaming (``@=@``), totalizer (``T``, ``TB``), COMPOSER mixes (``GM``,
+    ``GD``), ramping (``SR``, ``LSRC``), ``??D*``, any other command.
+    """
+
     def __init__(self, box: EnvironmentBox, line: str, unit_id: str = "A", full_scale_slpm: float = 1.0,
                  gas: str = "Air", lag: float = 0.05, seed: int = 11):
         self.box, self.line, self.id = box, line, unit_id.upper()
         self.full_scale = full_scale_slpm
-        self.gas, self.lag = gas, lag
+        self.lag = lag
         self.setpoint = 0.0
-        self.hold = False
+        self.hold_mode: str | None = None      # None, "closed" or "position"
+        self._held_flow = 0.0
+        self.locked = False
+        self.registers = dict(ALICAT_REGISTERS)
+        names = {short: n for n, (short, _) in ALICAT_GASES.items()}
+        self.registers[46] = names.get(gas, 0)
         self._flow0, self._t_set = 0.0, time.monotonic()
         self._buf = b""
         self.rng = np.random.default_rng(seed)
         self.commands: list[str] = []
 
+    @property
+    def hold(self) -> bool:
+        return self.hold_mode is not None
+
+    @property
+    def gas(self) -> str:
+        return ALICAT_GASES.get(self.registers[46] & 0x1FF, ("Air", "Air"))[0]
+
+    def _target(self) -> float:
+        if self.hold_mode == "closed":
+            return 0.0
+        if self.hold_mode == "position":
+            return self._held_flow
+        return self.setpoint
+
     def _flow(self) -> float:
-        target = 0.0 if self.hold else self.setpoint
+        target = self._target()
         w = math.exp(-(time.monotonic() - self._t_set) / self.lag)
         return target + (self._flow0 - target) * w
 
     def _retarget(self) -> None:
         self._flow0, self._t_set = self._flow(), time.monotonic()
+
+    def _apply_flow(self) -> None:
+        self.box.set_flow(self.line, self._target() * SLPM)
 
     def frame(self) -> bytes:
         mass = max(self._flow() + self.rng.normal(0.0, 2e-4 * self.full_scale), 0.0)
@@ -264,39 +337,91 @@ class AlicatSim:
         vol = mass * (t_c + 273.15) / 298.15 * 14.696 / p
         status = " HLD" if self.hold else ""
         over = " MOV" if mass > 1.1 * self.full_scale else ""
+        lock = " LCK" if self.locked else ""
         return (f"{self.id} {p:+07.2f} {t_c:+07.2f} {vol:+08.4f} {mass:+08.4f} {self.setpoint:+08.4f} "
-                f"{self.gas}{status}{over}\r").encode()
+                f"{self.gas}{status}{over}{lock}\r").encode()
+
+    def _set_setpoint(self, value: float) -> bytes:
+        if not math.isfinite(value):
+            return b"?\r"
+        self._retarget()
+        self.setpoint = min(max(value, 0.0), self.full_scale)
+        self._apply_flow()
+        return self.frame()
+
+    def _hold(self, mode: str | None) -> bytes:
+        held = self._flow()
+        self._retarget()
+        self.hold_mode = mode
+        self._held_flow = held
+        self._apply_flow()
+        return self.frame()
+
+    def _register(self, cmd: str) -> bytes:
+        m = re.fullmatch(r"([RW])\s*(\d+)(?:\s*=\s*([+-]?\d+))?", cmd)
+        if not m or (m.group(1) == "W") != (m.group(3) is not None):
+            return b"?\r"
+        reg = int(m.group(2))
+        if reg not in self.registers:
+            return b"?\r"
+        if m.group(1) == "W":
+            value = int(m.group(3))
+            if reg == 46 and (value & 0x1FF) not in ALICAT_GASES:
+                return b"?\r"
+            if reg == 122 and value not in _LOOP_VARIABLES:
+                return b"?\r"
+            self.registers[reg] = value
+        return f"{self.id} {reg:03d} = {self.registers[reg]}\r".encode()
 
     def _command(self, text: str) -> bytes:
         if not text or text[0].upper() != self.id:
             return b""                       # another unit's line: stay silent
         self.commands.append(text)
         cmd = text[1:].strip().upper()
+        if cmd.startswith("$$"):
+            cmd = cmd[2:].strip()
         if cmd == "":
             return self.frame()
-        if cmd.startswith("S") and cmd not in ("S",):
-            try:
-                value = float(cmd[1:].strip())
-            except ValueError:
-                return b"?\r"
-            if not math.isfinite(value):
-                return b"?\r"
-            self._retarget()
-            self.setpoint = min(max(value, 0.0), self.full_scale)
-            self.box.set_flow(self.line, 0.0 if self.hold else self.setpoint * SLPM)
-            return self.frame()
+        if re.fullmatch(r"S\s*[+-]?(\d+(\.\d*)?|\.\d+)([E][+-]?\d+)?", cmd):
+            return self._set_setpoint(float(cmd[1:].strip()))
+        if re.fullmatch(r"\d+", cmd):                         # integer setpoint, 64000 = full scale
+            return self._set_setpoint(int(cmd) / 64000 * self.full_scale)
+        if cmd == "LS":
+            return f"{self.id} {self.setpoint:+.4f} {self.setpoint:+.4f} 7 SLPM\r".encode()
+        if cmd.startswith("LS ") and re.fullmatch(r"[+-]?(\d+(\.\d*)?|\.\d+)", cmd[3:].strip()):
+            self._set_setpoint(float(cmd[3:].strip()))
+            return f"{self.id} {self.setpoint:+.4f} {self.setpoint:+.4f} 7 SLPM\r".encode()
+        if cmd in ("HP", "H"):
+            return self._hold("position")
         if cmd == "HC":
-            self._retarget()
-            self.hold = True
-            self.box.set_flow(self.line, 0.0)
-            return self.frame()
+            return self._hold("closed")
         if cmd == "C":
-            self._retarget()
-            self.hold = False
-            self.box.set_flow(self.line, self.setpoint * SLPM)
+            return self._hold(None)
+        if re.fullmatch(r"G\s*\d+", cmd):
+            n = int(cmd[1:].strip())
+            if n not in ALICAT_GASES:
+                return b"?\r"
+            self.registers[46] = (self.registers[46] & ~0x1FF) | n
+            return self.frame()
+        if cmd == "??G*":
+            return b"".join(f"{self.id} G{n:02d} {short:<7} {long}\r".encode()
+                            for n, (short, long) in ALICAT_GASES.items())
+        if cmd == "??M*":
+            lines = ["Alicat Scientific Inc.", "www.alicat.com", "MC-1SLPM-D (simulated)",
+                     "SIMULATED", "10v20.0-R24"]
+            return b"".join(f"{self.id} M{i:02d} {x}\r".encode() for i, x in enumerate(lines))
+        if cmd[:1] in ("R", "W") and re.fullmatch(r"[RW]\s*\d+.*", cmd):
+            return self._register(cmd)
+        if cmd in ("V", "PC"):
+            return self.frame()
+        if cmd in ("L", "U"):
+            self.locked = cmd == "L"
             return self.frame()
         if cmd == "VE":
             return f"{self.id} 10v20.0-R24\r".encode()
+        if re.fullmatch(r"@\s*=\s*[A-Z]", cmd):
+            self.id = cmd[-1]
+            return self.frame()
         return b"?\r"
 
     def feed(self, data: bytes) -> bytes:
