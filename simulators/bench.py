@@ -221,7 +221,14 @@ class SimulatedBench(BenchFaults):
     @classmethod
     def _afm(cls, host, parts, world_config=None):
         from .daq_sim import SimulatedVoltageInput
-        from .humidity_sim import ALICAT_BAUD, AlicatSim, BoxConfig, EnvironmentBox, HMT330Sim, PushPtyServer
+        from .humidity_sim import (
+            ALICAT_BAUD,
+            AlicatSim,
+            BoxConfig,
+            EnvironmentBox,
+            HMT330Sim,
+            PushPtyServer,
+        )
         from .nano_world import NanoWorld, NanoWorldConfig
 
         box = EnvironmentBox(BoxConfig(volume=2.5e-6, rh_wet=0.96), seed=parts.seed + 5)
@@ -643,10 +650,10 @@ class SimulatedBench(BenchFaults):
             inst = AlicatSim(box, "wet", "A")
             driver = {"driver": "alicat-mc", "unit_id": "A", "full_scale": 1e-3 / 60.0}
         server = PtyServer(inst) if not listen or listen == "pty" else TcpServer(inst, host, port)
+        if name == "alicat-mc" and isinstance(server, PtyServer):    # the Alicat's factory rate
+            server.url = server.url.replace("baudrate=115200", f"baudrate={ALICAT_BAUD}")
         driver["url"] = (server.url if isinstance(server, PtyServer)
                          else f"serial+socket://{server.host}:{server.port}")
-        if name == "alicat-mc":                    # the Alicat's factory rate, not the pty default
-            driver["url"] = driver["url"].replace("baudrate=115200", f"baudrate={ALICAT_BAUD}")
         config = {"bench": {"name": name, "simulated": True}, "instruments": {name: driver}}
         bench = cls(_BoxWorld(box), [server], config)
         bench.instrument = inst
