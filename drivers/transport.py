@@ -5,6 +5,7 @@
     serial+socket://127.0.0.1:4000              pyserial's socket:// handler
     tcp://127.0.0.1:50000                       raw TCP socket
     visa://TCPIP0::127.0.0.1::5025::SOCKET      pyvisa with the pyvisa-py backend
+    visa://ASRL1::INSTR?backend=dmm.yaml@sim    pyvisa with the pyvisa-sim backend and its YAML
 
 Query keys (anything else is a TransportConfigError naming the key):
 
@@ -12,11 +13,19 @@ Query keys (anything else is a TransportConfigError naming the key):
     idle_timeout   longest silence between two received chunks, s (every scheme; default: timeout)
     baudrate, bytesize (5-8), parity (N/E/O/M/S), stopbits (1, 1.5, 2), rtscts, xonxoff (0/1)
                    serial only; the names and values are pyserial's ``serial.Serial`` arguments
+    backend        visa only: the pyvisa backend, as ``pyvisa.ResourceManager`` takes it
+                   (what QCoDeS calls ``visalib`` and PyMeasure ``visa_library``): ``@py``
+                   (pyvisa-py, the default), ``@ivi`` (the installed VISA library), ``@sim``
+                   (pyvisa-sim's own default.yaml) or ``FILE.yaml@sim`` (pyvisa-sim with that
+                   YAML; a relative path is taken from the working directory, and the file must
+                   exist when the transport opens). The resource names one of the YAML's
+                   ``resources``. pyvisa-sim must be installed (test extra).
 
 A timeout raises InstrumentTimeout; a partial reply is never returned as data.
 """
 from __future__ import annotations
 
+import os
 import re
 import socket
 import time
@@ -252,7 +261,8 @@ class SerialTransport(_Buffered):
 
 
 class VisaTransport(_Buffered):
-    """pyvisa resource (pyvisa-py backend by default), byte-level reads."""
+    """pyvisa resource (pyvisa-py backend by default; ``backend`` as ResourceManager takes it,
+    e.g. ``dmm.yaml@sim`` for pyvisa-sim), byte-level reads."""
 
     def __init__(self, resource: str, timeout: float = 1.0, name: str = "visa", backend: str = "@py",
                  idle_timeout: float | None = None):
@@ -293,6 +303,20 @@ class VisaTransport(_Buffered):
 
 
 _COMMON_KEYS = ("timeout", "idle_timeout")
+VISA_SETTINGS = ("backend",)
+_BACKEND = re.compile(r"^(?P<path>.*)@(?P<lib>py|sim|ivi)$")
+
+
+def visa_backend(url: str, text: str) -> str:
+    """Check a ``backend=`` value: ``@py``, ``@ivi``, ``@sim`` or ``PATH.yaml@sim``."""
+    m = _BACKEND.match(text.strip())
+    if not m:
+        raise TransportConfigError(f"{url}: backend={text!r} is not @py, @ivi, @sim or FILE.yaml@sim")
+    if m.group("path") and m.group("lib") != "sim":
+        raise TransportConfigError(f"{url}: backend={text!r}: only the @sim backend takes a file")
+    if m.group("path") and not m.group("path").lower().endswith((".yaml", ".yml")):
+        raise TransportConfigError(f"{url}: backend={text!r}: pyvisa-sim takes a .yaml file")
+    return text.strip()
 _WINDOWS_PORT = re.compile(r"^/?(COM\d+)$", re.IGNORECASE)
 
 
@@ -360,7 +384,8 @@ def parse_url(url: str) -> dict:
     parsed = urlparse(url)
     scheme = parsed.scheme.lower()
     pairs = parse_qsl(parsed.query, keep_blank_values=True)
-    allowed = _COMMON_KEYS + (SERIAL_SETTINGS if scheme == "serial" else ())
+    allowed = _COMMON_KEYS + (SERIAL_SETTINGS if scheme == "serial" else
+                              VISA_SETTINGS if scheme == "visa" else ())
     query: dict[str, str] = {}
     for key, value in pairs:
         if key not in allowed:
@@ -385,6 +410,8 @@ def parse_url(url: str) -> dict:
         out["target"] = f"socket://{parsed.netloc}"
     elif scheme == "visa":
         out["target"] = url[len("visa://"):].split("?", 1)[0]
+        if "backend" in query:
+            out["settings"] = {"backend": visa_backend(url, query.pop("backend"))}
     else:
         out["target"] = None
     return out
@@ -410,6 +437,10 @@ def open_transport(url: str, name: str = "", timeout: float = 1.0,
     if scheme == "serial+socket":
         return SerialTransport(p["target"], timeout, name, idle_timeout=idle_timeout)
     if scheme == "visa":
-        return VisaTransport(p["target"], timeout, name, idle_timeout=idle_timeout)
+        backend = p["settings"].get("backend", "@py")
+        path = backend.rpartition("@")[0]
+        if path and not os.path.isfile(path):
+            raise ConnectionFailed(name, f"pyvisa-sim file {path!r} (backend of {url}) does not exist")
+        return VisaTransport(p["target"], timeout, name, backend=backend, idle_timeout=idle_timeout)
     raise ConnectionFailed(name, f"unknown transport scheme {scheme!r} in {url!r} "
                            "(serial, serial+socket, tcp, visa)")
