@@ -172,7 +172,8 @@ class PIGCSSim:
 
     def commands(self) -> list[str]:
         """What HLP? lists: the commands this model serves."""
-        return COMMANDS + ([] if self.model == "C-863" else WAVE_COMMANDS)
+        served = [c for c in COMMANDS if c != "FRF" or self.spec["needs_reference"]]
+        return served + ([] if self.model == "C-863" else WAVE_COMMANDS)
 
     def _param_value(self, param: int) -> float:
         ax, u = self.axis, self.unit

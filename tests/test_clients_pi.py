@@ -72,6 +72,7 @@ def test_gcs2_help_lists_set_and_query_forms(gcs2):
     assert {"SPA", "SPA?", "MOV", "MOV?", "HPA?"} <= listed
     assert dev.HasSPA() and dev.HasqSPA() and dev.HasMOV() and dev.HasqHPA()
     assert ("WAV" in listed) == (sim.model == "E-709")
+    assert ("FRF" in listed) == (sim.model == "C-863")           # the E-709 has no reference move
     _clean(dev, sim)
 
 
@@ -336,3 +337,30 @@ def test_e816_unknown_command_is_error_2(e816):
         dev.send("FRF A")
     assert info.value == gcserror.E2_PI_CNTR_UNKNOWN_COMMAND
     _clean(dev, sim)
+
+
+def test_gcs2_every_listed_command_is_served(gcs2):
+    """HLP? lists nothing the simulator would answer with error 2 (MS163E: the commands the
+    controller supports)."""
+    dev, sim = gcs2
+    listed = [line.strip() for line in dev.qHLP().splitlines()[1:-1]]
+    assert listed == sim.commands()
+    probe = PIGCSSim(sim.world, sim.axis, sim.model)
+    for cmd in listed:
+        if cmd.startswith("#") or cmd in ("STP", "HLT", "FRF", "WGO", "MOV", "MVR"):
+            continue                              # these act on the axis; their tests are above
+        probe.error = 0
+        probe.handle(cmd)
+        assert probe.error != 2, cmd
+
+
+def test_e816_every_listed_command_is_served():
+    sim = PIE816Sim()
+    listed = [line.strip() for line in sim.handle("HLP?").split(" \n")[1:-1]]
+    for cmd in listed:
+        if cmd == "#24":
+            continue
+        sim.error = 0
+        sim.handle(cmd + ("" if cmd.endswith("?") else " A1" if cmd in ("MOV", "MVR", "SVO", "SVA", "SVR", "DCO")
+                          else " A" if cmd == "SCH" else " 115200" if cmd == "BDR" else " 4"))
+        assert sim.error != 2, cmd
