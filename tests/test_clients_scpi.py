@@ -380,3 +380,46 @@ def test_qcodes_34461a_reset(qc_dmm):
     assert dmm.ask("*OPC?") == "1"
     assert dmm.NPLC() == 10.0 and dmm.autorange() == "ON"
     _qc_no_errors(dmm, sim)
+
+
+# --- PyMeasure Agilent33500 (capillab's agilent-33500 driver is served by the same simulator) -----
+
+@pytest.fixture(scope="module")
+def pm_33500(fgen_server):
+    pytest.importorskip("pymeasure")
+    from pymeasure.instruments.agilent import Agilent33500
+
+    sim, server = fgen_server
+    sim.reset()
+    g = Agilent33500(_resource(server), visa_library="@py", read_termination="\n",
+                     write_termination="\n", timeout=2000)
+    yield g, sim
+    g.adapter.close()
+
+
+@pytest.mark.parametrize("name,value,expected", [
+    ("shape", "SQU", "SQU"), ("frequency", 1500.0, 1500.0), ("amplitude", 1.0, 1.0),
+    ("offset", 0.2, 0.2), ("output", True, True), ("burst_state", True, True),
+    ("burst_mode", "TRIGGERED", "TRIG"), ("burst_ncycles", 3, 3), ("trigger_source", "BUS", "BUS"),
+])
+def test_pymeasure_33500(pm_33500, name, value, expected):
+    g, sim = pm_33500
+    setattr(g, name, value)
+    assert getattr(g, name) == expected
+    _no_errors(g, sim)
+
+
+# --- QCoDeS 33xxx ---------------------------------------------------------------------------------
+
+@pytest.mark.xfail(raises=KeyError, strict=True,
+                   reason="QCoDeS' Keysight33xxx model tables (channels, max frequency) have no 33220A: "
+                          "the client, not the simulator, stops at no_of_channels['33220A']")
+def test_qcodes_33xxx_does_not_know_the_33220a(fgen_server):
+    pytest.importorskip("qcodes")
+    from qcodes.instrument_drivers.Keysight import Keysight33210A
+
+    sim, server = fgen_server
+    try:
+        Keysight33210A("capillab_fgen", _resource(server), visalib="@py", timeout=2)
+    finally:
+        assert sim.unknown == []             # it stopped on its own table, not on a refused command
