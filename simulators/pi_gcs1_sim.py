@@ -9,7 +9,9 @@ from the driver.
   command formatter).
 - Commands (E-816 manual PZ116E, and PIPython gcs2commands GCSFUNCTIONS['E-816']): MOV, MVR,
   MOV?, SVA, SVR, SVA?, POS?, ONT?, SVO, SVO?, VOL?, OVF?, *IDN?, ERR?, #24 (StopAll), and the
-  ones a generic client asks first: SAI? (``A``), HLP? (the commands served, one per line,
+  ones a generic client asks first: SAI? (``A``), CSV? (``1.0``: GCS 1; assumed, as no E-816
+  page lists it; without an answer PIPython waits its 7 s timeout on every connect before it
+  takes the controller for GCS 2), HLP? (the commands served, one per line,
   multi-line like GCS 2: a space before every LF but the last, assumed for GCS 1), BDR/BDR?
   (baud rate, 115200; only the standard rates 9600..115200), DCO/DCO? (drift compensation
   flag), AVG/AVG? (sensor averaging, 1..255 samples, assumed range), SCH/SCH? (the channel an
@@ -34,7 +36,7 @@ _NUM = r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?"
 _SET = re.compile(rf"^([A-Za-z])\s*({_NUM})$")
 _QUERIES = ("POS?", "MOV?", "ONT?", "SVO?", "SVA?", "VOL?", "OVF?", "DCO?")
 #: what HLP? lists: every command served
-COMMANDS = ["*IDN?", "AVG", "AVG?", "BDR", "BDR?", "DCO", "DCO?", "ERR?", "HLP?", "MOV", "MOV?", "MVR",
+COMMANDS = ["*IDN?", "AVG", "AVG?", "BDR", "BDR?", "CSV?", "DCO", "DCO?", "ERR?", "HLP?", "MOV", "MOV?", "MVR",
             "ONT?", "OVF?", "POS?", "SAI?", "SCH", "SCH?", "SVA", "SVA?", "SVO", "SVO?", "SVR", "VOL?", "#24"]
 BAUD_RATES = (9600, 19200, 38400, 57600, 115200)
 
@@ -133,6 +135,8 @@ class PIE816Sim:
             return str(code)
         if cmd in ("SAI?", "SCH?"):
             return self.axis
+        if cmd == "CSV?":
+            return "1.0"
         if cmd == "HLP?":
             return " \n".join(["The following commands are valid:"] + COMMANDS + ["end of help"])
         if cmd in ("BDR?", "AVG?"):

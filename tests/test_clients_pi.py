@@ -243,6 +243,12 @@ def test_e816_identification(e816):
     _clean(dev, sim)
 
 
+def test_e816_syntax_version(e816):
+    dev, sim = e816
+    assert dev.qCSV() == 1.0
+    _clean(dev, sim)
+
+
 def test_e816_axes(e816):
     dev, sim = e816
     assert dev.qSAI() == ["A"] and dev.axes == ["A"]
