@@ -31,10 +31,11 @@ from __future__ import annotations
 import math
 import re
 import threading
-import time
 from dataclasses import dataclass
 
 import numpy as np
+
+from capillab import clock as _clock
 
 from .server import PtyServer
 
@@ -56,7 +57,7 @@ class BoxConfig:
 
 
 class EnvironmentBox:
-    def __init__(self, config: BoxConfig | None = None, clock=time.monotonic, seed: int = 7):
+    def __init__(self, config: BoxConfig | None = None, clock=_clock.now, seed: int = 7):
         self.cfg = cfg = config or BoxConfig()
         self.clock = clock
         self.lock = threading.RLock()
@@ -183,7 +184,7 @@ class HMT330Sim:
             return b""
         if word == "R":
             self.running = True
-            self._next = time.monotonic() + self.interval
+            self._next = _clock.now() + self.interval
             return self._output()
         if word == "SEND":
             return self._output()
@@ -226,7 +227,7 @@ class HMT330Sim:
     def tick(self) -> bytes:
         """Continuous output (``R``) due now, if any."""
         with self.lock:
-            if not self.running or time.monotonic() < self._next:
+            if not self.running or _clock.now() < self._next:
                 return b""
             self._next += self.interval
             return self._output()
@@ -299,7 +300,7 @@ class AlicatSim:
         self.registers = dict(ALICAT_REGISTERS)
         names = {short: n for n, (short, _) in ALICAT_GASES.items()}
         self.registers[46] = names.get(gas, 0)
-        self._flow0, self._t_set = 0.0, time.monotonic()
+        self._flow0, self._t_set = 0.0, _clock.now()
         self._buf = b""
         self.rng = np.random.default_rng(seed)
         self.commands: list[str] = []
@@ -321,11 +322,11 @@ class AlicatSim:
 
     def _flow(self) -> float:
         target = self._target()
-        w = math.exp(-(time.monotonic() - self._t_set) / self.lag)
+        w = math.exp(-(_clock.now() - self._t_set) / self.lag)
         return target + (self._flow0 - target) * w
 
     def _retarget(self) -> None:
-        self._flow0, self._t_set = self._flow(), time.monotonic()
+        self._flow0, self._t_set = self._flow(), _clock.now()
 
     def _apply_flow(self) -> None:
         self.box.set_flow(self.line, self._target() * SLPM)

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import math
 import re
-import time
 
 import numpy as np
 
@@ -49,6 +48,8 @@ STORE_EVERY = [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000]
 ERR = {"lkg3000": {"command": "00", "status": "01", "count": "21", "param": "22"},
        "lkg5000": {"command": "50", "status": "51", "count": "61", "param": "62"}}
 _SET_VALUE = re.compile(r"[+-]\d{6}")
+
+from capillab import clock as _clock
 
 
 class _Err(Exception):
@@ -157,7 +158,22 @@ class KeyenceLKGSim:
         true = self.measure()
         n = self.noise / math.sqrt(4 ** self.averaging[out])
         raw = true + self.rng.normal(0.0, n) if abs(true) <= RANGE_M else true
-        return self._format(out, np.array([self._true(out, raw)]))[0]
+        return self._format_one(out, self._true(out, raw))
+
+    def _format_one(self, out: int, metres: float) -> str:
+        """One value as _format writes it (a polled M1/M0/MS reply), without the array work."""
+        if self.value_fault:
+            return self._format(out, np.array([metres]))[0]
+        scale, dec = DISPLAY[self.display[out]]
+        v = metres / scale
+        if math.isnan(v):
+            return "XXXXXXXX"
+        text = f"%+08.{dec}f" % v
+        if v > 0 and (len(text) > 8 or metres > RANGE_M):
+            return "+FFFFFFF"
+        if v < 0 and (len(text) > 8 or metres < -RANGE_M):
+            return "-FFFFFFF"
+        return text
 
     # --- storage ----------------------------------------------------------------------------
     def _period(self) -> float:
@@ -187,7 +203,7 @@ class KeyenceLKGSim:
         if head in ("R0", "Q0"):
             self._count(f, 1)
             if head == "R0" and self.mode == "Q0" and self.r0_delay:
-                time.sleep(self.r0_delay)       # the LK-G5000 restarts measuring
+                _clock.sleep(self.r0_delay)       # the LK-G5000 restarts measuring
             self.mode = head
             return head
         if head in ("SW", "SR"):

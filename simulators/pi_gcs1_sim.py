@@ -28,7 +28,6 @@ from the driver.
 from __future__ import annotations
 
 import re
-import time
 
 import numpy as np
 
@@ -40,12 +39,14 @@ COMMANDS = ["*IDN?", "AVG", "AVG?", "BDR", "BDR?", "CSV?", "DCO", "DCO?", "ERR?"
             "ONT?", "OVF?", "POS?", "SAI?", "SCH", "SCH?", "SVA", "SVA?", "SVO", "SVO?", "SVR", "VOL?", "#24"]
 BAUD_RATES = (9600, 19200, 38400, 57600, 115200)
 
+from capillab import clock as _clock
+
 
 class PIE816Sim:
     IDN = "Physik Instrumente, PI-E816 Digital Piezo Controller, DSP V3.11, MCU V5"
 
     def __init__(self, world=None, travel_um=(0.0, 100.0), um_per_volt=1.0, settle=0.005,
-                 voltage_range=(-20.0, 120.0), seed=11, clock=time.monotonic, axis="A"):
+                 voltage_range=(-20.0, 120.0), seed=11, clock=_clock.now, axis="A"):
         self.world = world
         self.travel = travel_um
         self.k = um_per_volt

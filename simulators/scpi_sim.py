@@ -42,11 +42,12 @@ from __future__ import annotations
 
 import math
 import re
-import time
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+
+from capillab import clock as _clock
 
 NO_ERROR = '+0,"No error"'
 ERRORS = {-100: "Command error", -102: "Syntax error", -104: "Data type error",
@@ -475,7 +476,7 @@ class Agilent33220ASim(ScpiSim):
 
     def _set(self, key, value):
         setattr(self, key, value)
-        self.changes.append((time.monotonic(), key, value))
+        self.changes.append((_clock.now(), key, value))
 
     def voltage(self, t):
         """Output voltage at monotonic times t (into the configured load); continuous output
@@ -957,14 +958,14 @@ class Dmm34461ASim(ScpiSim):
             self.range_value = next((r for r in self.RANGES if abs(values[-1]) <= 1.2 * r), self.RANGES[-1])
         values = [v if abs(v) <= 1.2 * self.range_value else math.copysign(9.9e37, v) for v in values]
         self.memory = values[-self.MEMORY:]
-        self.done_at = time.monotonic() + duration * self.time_scale
+        self.done_at = _clock.now() + duration * self.time_scale
 
     def _fetch(self):
         if self.done_at is None:
             raise ScpiError(-230)
-        wait = self.done_at - time.monotonic()
+        wait = self.done_at - _clock.now()
         if wait > 0:
-            time.sleep(wait)
+            _clock.sleep(wait)
         return ",".join(self.fmt(v) for v in self.memory)
 
     def trigger(self) -> None:
