@@ -681,7 +681,7 @@ class SimulatedBench(BenchFaults):
     def _humidity_single(cls, world, name, listen, host, port):
         """One humidity instrument on its own box (simulators/humidity_sim.py); the box is the
         bench's world (``bench.world.box``), the instrument ``bench.instrument``."""
-        from .humidity_sim import AlicatSim, BoxConfig, EnvironmentBox, HMT330Sim
+        from .humidity_sim import ALICAT_BAUD, AlicatSim, BoxConfig, EnvironmentBox, HMT330Sim
 
         box = EnvironmentBox(BoxConfig())
         if name == "vaisala-hmt330":
@@ -691,6 +691,8 @@ class SimulatedBench(BenchFaults):
             inst = AlicatSim(box, "wet", "A")
             driver = {"driver": "alicat-mc", "unit_id": "A", "full_scale": 1e-3 / 60.0}
         server = PtyServer(inst) if not listen or listen == "pty" else TcpServer(inst, host, port)
+        if name == "alicat-mc" and isinstance(server, PtyServer):    # the Alicat's factory rate
+            server.url = server.url.replace("baudrate=115200", f"baudrate={ALICAT_BAUD}")
         driver["url"] = (server.url if isinstance(server, PtyServer)
                          else f"serial+socket://{server.host}:{server.port}")
         config = {"bench": {"name": name, "simulated": True}, "instruments": {name: driver}}
