@@ -36,6 +36,21 @@ COPY_RATE = 100e6           # B/s assumed for the SWMR copy when setting its dea
 TRUNCATION_RETRY = 0.2      # s: a live writer's file can look truncated for an instant
 UNFINISHED = ("running", "crashed")
 
+#: units of the ``[sample]`` keys (daq/sample.py, SI, angles in degrees), for files written before
+#: format 1.2 (which carry them in the root attribute ``sample_units``)
+SAMPLE_UNITS = {
+    "gripper_radius": "m", "gripper_semi_axis_radial": "m", "gripper_semi_axis_axial": "m",
+    "contact_separation": "m", "volume": "m^3", "surface_tension": "N/m",
+    "theta_gripper_deg": "degree", "theta_component_deg": "degree",
+    "theta_gripper_receding_deg": "degree", "theta_component_receding_deg": "degree",
+    "theta_gripper_advancing_deg": "degree", "theta_component_advancing_deg": "degree",
+    "pad_radius": "m", "gap": "m", "shuttle_mass": "kg", "shuttle_stiffness": "N/m",
+    "sphere_radius": "m", "sphere_density": "kg/m^3", "sphere_sound_speed": "m/s",
+    "wire_diameter": "m", "wire_density": "kg/m^3", "wire_length": "m", "frequency": "Hz",
+    "reflector_distance": "m", "air_density": "kg/m^3", "sound_speed": "m/s", "tube_radius": "m",
+    "temperature": "K", "mode": "",
+}
+
 
 class RunFileError(Exception):
     """The file is missing, empty, truncated, damaged, not HDF5 or not a capillab run file."""
@@ -77,6 +92,30 @@ class Run:
     @property
     def protocol(self) -> str:
         return self.attrs.get("protocol", "")
+
+    @property
+    def uid(self) -> str:
+        """The run's unique id (format 1.2 root attribute ``uid``); for older files a stable
+        name-based one (analysis.provenance.legacy_uid)."""
+        uid = self.attrs.get("uid")
+        if uid:
+            return str(uid)
+        from .provenance import legacy_uid
+
+        return legacy_uid(self.attrs)
+
+    def sample_units(self) -> dict:
+        """Units of the numeric ``[sample]`` values (``sample_units``, else SAMPLE_UNITS)."""
+        stored = self.meta("sample_units")
+        if isinstance(stored, dict):
+            return {str(k): str(v) for k, v in stored.items()}
+        sample = self.meta("sample", {}) or {}
+        return {k: SAMPLE_UNITS[k] for k in sample if SAMPLE_UNITS.get(k)}
+
+    def settings_units(self) -> dict:
+        """Units of the protocol settings (``settings_units``, format 1.2; {} before)."""
+        stored = self.meta("settings_units")
+        return {str(k): str(v) for k, v in stored.items()} if isinstance(stored, dict) else {}
 
     @property
     def unfinished(self) -> bool:

@@ -95,36 +95,255 @@ def _label(key: str, units: dict) -> str:
     return f"{key} ({units[key]})" if units.get(key) else key
 
 
-def export(run: Run, out_dir: str | Path, fmt: str = "csv") -> list[Path]:
-    """One file per stream, a results table and a metadata sidecar (JSON)."""
+EXPORT_FORMATS = ("csv", "netcdf", "parquet", "tidy-csv")
+CONVENTIONS = "CF-1.8"
+
+
+def _numbers(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _number_list(value) -> bool:
+    return isinstance(value, list) and bool(value) and all(_numbers(x) or x is None for x in value)
+
+
+def run_metadata(run: Run) -> dict:
+    """What every export carries about its run: uid, protocol, status, times, operator, sample
+    (with units), settings (with units), code identity, format version, the source file."""
+    meta = {"uid": run.uid}
+    meta.update({k: run.meta(k) for k in ("protocol", "status", "reason", "start_time", "end_time",
+                                          "duration", "operator", "sample", "settings",
+                                          "capillab_version", "format_version")})
+    meta["sample_units"] = run.sample_units()
+    meta["settings_units"] = run.settings_units()
+    software = run.meta("software")
+    if isinstance(software, dict):
+        meta["software"] = software
+    meta["run_file"] = Path(run.path).name
+    return meta
+
+
+def _cf_time_units(run: Run) -> str:
+    """CF time units: "seconds since <start_time>" (UDUNITS form, UTC)."""
+    import datetime as dt
+
+    start = str(run.attrs.get("start_time", "") or "")
+    try:
+        t = dt.datetime.fromisoformat(start).astimezone(dt.timezone.utc)
+    except ValueError:
+        return "s"
+    return f"seconds since {t.strftime('%Y-%m-%d %H:%M:%S.%f')[:-3]} +00:00"
+
+
+def _cf_units(units: str) -> str:
+    """A units attribute for every variable: dimensionless is "1"."""
+    return units if units and units not in ("", "-") else "1"
+
+
+def to_netcdf_dataset(run: Run):
+    """The whole run as one CF-style ``xarray.Dataset`` (``Conventions`` = CF-1.8): each stream
+    on its own time coordinate ``time_<stream>`` ("seconds since START"), the events (dimension
+    ``event``), the numeric results (``result_<key>``; per-item lists on ``result_<n>``
+    dimensions, ``ancillary_variables`` naming their ``_std``) and the numeric sample values
+    (``sample_<key>``), every numeric variable with ``units``; the rest of the metadata in global
+    attributes (dicts as JSON text)."""
+    import xarray as xr
+
+    tu = _cf_time_units(run)
+    data, coords = {}, {}
+    for n, s in run.streams.items():
+        coords[f"time_{n}"] = (f"time_{n}", np.asarray(s.time, float),
+                               {"units": tu, "standard_name": "time", "axis": "T",
+                                "long_name": f"sample times of {n} (run clock)"})
+        data[n] = (f"time_{n}", np.asarray(s.value, float),
+                   {"units": _cf_units(s.units), "long_name": n,
+                    "rate": float(s.rate) if math.isfinite(s.rate) else -1.0})
+    ev = run.events
+    coords["event_time"] = ("event", np.array([e.time for e in ev], float),
+                            {"units": tu, "standard_name": "time", "long_name": "event times"})
+    data["event_kind"] = ("event", np.array([e.kind for e in ev], dtype=object),
+                          {"long_name": "event kind (analysis.events.EventKind)"})
+    data["event_cycle"] = ("event", np.array([e.cycle for e in ev], dtype="int32"),
+                           {"units": "1", "long_name": "cycle number, -1 outside cycles"})
+    data["event_detail"] = ("event", np.array([e.detail for e in ev], dtype=object),
+                            {"long_name": "event detail (text for people)"})
+    ev_units = {e.units for e in ev if e.units}
+    data["event_value"] = ("event", np.array([e.value for e in ev], float),
+                           {"units": ev_units.pop() if len(ev_units) == 1 else "1",
+                            "long_name": "number carried by the event (NaN: none)",
+                            "comment": "the units of each event's value are in event_units"})
+    data["event_units"] = ("event", np.array([e.units for e in ev], dtype=object),
+                           {"long_name": "units of event_value, per event"})
+    results = run.results or {}
+    units = results.get("units") if isinstance(results.get("units"), dict) else {}
+    for key, value in results.items():
+        name = f"result_{key}"
+        attrs = {"units": _cf_units(str(units.get(key, ""))), "long_name": f"result {key}"}
+        if f"{key}_std" in results:
+            attrs["ancillary_variables"] = f"result_{key}_std"
+        if key.endswith("_std"):
+            attrs["long_name"] = f"standard uncertainty of {key[:-4]}"
+        if _numbers(value):
+            data[name] = ((), float(value), attrs)
+        elif _number_list(value):
+            arr = np.array([np.nan if x is None else x for x in value], float)
+            data[name] = (f"result_{len(arr)}", arr, attrs)
+    sample = run.meta("sample", {}) or {}
+    sample_units = run.sample_units()
+    if isinstance(sample, dict):
+        for key, value in sample.items():
+            if _numbers(value):
+                data[f"sample_{key}"] = ((), float(value), {"units": _cf_units(sample_units.get(key, "")),
+                                                            "long_name": f"sample {key}"})
+    meta = run_metadata(run)
+    attrs = {"Conventions": CONVENTIONS,
+             "title": f"capillab {run.protocol} run {run.uid}",
+             "source": f"capillab {meta.get('capillab_version') or ''}".strip(),
+             "history": f"exported from {Path(run.path).name} by capillab",
+             "references": "docs/run-file.md"}
+    for key, value in meta.items():
+        if value is None:
+            continue
+        attrs[key] = value if isinstance(value, (str, int, float)) and not isinstance(value, bool) \
+            else json.dumps(value, default=str)
+    for key, value in (sample.items() if isinstance(sample, dict) else ()):
+        if isinstance(value, str):
+            attrs[f"sample_{key}"] = value
+    if isinstance(results.get("status"), str):
+        attrs["result_status"] = results["status"]
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def events_table(run: Run):
     import pandas as pd
 
+    return pd.DataFrame({"time": [e.time for e in run.events], "kind": [e.kind for e in run.events],
+                         "cycle": [e.cycle for e in run.events],
+                         "value": [e.value for e in run.events],
+                         "units": [e.units for e in run.events],
+                         "detail": [e.detail for e in run.events]},
+                        columns=["time", "kind", "cycle", "value", "units", "detail"])
+
+
+def _write_parquet(df, path: Path, units: dict, meta: dict) -> None:
+    """A table with each column's units in its field metadata and the run's metadata (JSON,
+    key ``capillab``) in the schema metadata."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    fields = [f.with_metadata({"units": units[f.name]}) if units.get(f.name) else f
+              for f in table.schema]
+    schema = pa.schema(fields, metadata={**(table.schema.metadata or {}),
+                                         b"capillab": json.dumps(meta, default=str).encode()})
+    pq.write_table(table.cast(schema), path)
+
+
+def _tidy(run: Run):
+    """One long table: every stream sample, event and numeric result, one row each."""
+    import pandas as pd
+
+    parts = [pd.DataFrame({"kind": "stream", "name": n, "time": s.time, "value": s.value,
+                           "units": s.units, "cycle": -1, "detail": ""})
+             for n, s in run.streams.items()]
+    if run.events:
+        ev = events_table(run)
+        parts.append(pd.DataFrame({"kind": "event", "name": ev["kind"], "time": ev["time"],
+                                   "value": ev["value"], "units": ev["units"], "cycle": ev["cycle"],
+                                   "detail": ev["detail"]}))
+    results = run.results or {}
+    units = results.get("units") if isinstance(results.get("units"), dict) else {}
+    rows = []
+    for key, value in results.items():
+        if _numbers(value):
+            rows.append(("result", key, math.nan, float(value), str(units.get(key, "")), -1, ""))
+        elif _number_list(value):
+            rows += [("result", key, math.nan, math.nan if x is None else float(x),
+                      str(units.get(key, "")), i, "") for i, x in enumerate(value)]
+    if rows:
+        parts.append(pd.DataFrame(rows, columns=["kind", "name", "time", "value", "units", "cycle",
+                                                 "detail"]))
+    if not parts:
+        return pd.DataFrame(columns=["kind", "name", "time", "value", "units", "cycle", "detail"])
+    return pd.concat(parts, ignore_index=True)
+
+
+def export(run: Run, out_dir: str | Path, fmt: str = "csv") -> list[Path]:
+    """The run as files other tools read, each carrying the run's uid and metadata:
+
+    - ``csv``: one file per stream (``time (s)``, ``<name> (<units>)``), ``.events.csv``,
+      ``.results.csv`` and a ``.metadata.json`` sidecar;
+    - ``parquet``: the same tables as Parquet, plain column names with ``units`` in each
+      field's metadata and the run's metadata (``capillab``, JSON) in the schema's, plus the
+      sidecar;
+    - ``netcdf``: one netCDF4/HDF5 file (engine h5netcdf) holding streams, events, results and
+      sample, CF-style (:func:`to_netcdf_dataset`);
+    - ``tidy-csv``: one CSV, a ``# key: value`` metadata header then one row per stream sample,
+      event and result (kind, name, time, value, units, cycle, detail).
+    """
+    import pandas as pd
+
+    if fmt not in EXPORT_FORMATS:
+        raise ValueError(f"format must be one of {', '.join(EXPORT_FORMATS)}, got {fmt!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     stem = Path(run.path).stem
+    meta = run_metadata(run)
     written = []
     if fmt == "netcdf":
         p = out / f"{stem}.nc"
-        to_xarray(run).to_netcdf(p, engine="scipy")
+        ds = to_netcdf_dataset(run)
+        enc = {n: {"dtype": str} for n in ("event_kind", "event_detail", "event_units")}
+        ds.to_netcdf(p, engine="h5netcdf", encoding=enc, invalid_netcdf=False)
+        return [p]
+    if fmt == "tidy-csv":
+        p = out / f"{stem}.tidy.csv"
+        with open(p, "w", newline="") as fh:
+            for key, value in meta.items():
+                text = value if isinstance(value, str) else json.dumps(value, default=str)
+                fh.write(f"# {key}: {' '.join(str(text).split())}\n")
+            fh.write("# columns: kind (stream, event, result), name, time (s, run clock), value, "
+                     "units, cycle (-1: none; the item index for per-item results), detail\n")
+            _tidy(run).to_csv(fh, index=False)
+        return [p]
+    for name, s in run.streams.items():
+        if fmt == "csv":
+            p = out / f"{stem}.{name}.csv"
+            pd.DataFrame({"time (s)": s.time, f"{name} ({s.units})": s.value}).to_csv(p, index=False)
+        else:
+            p = out / f"{stem}.{name}.parquet"
+            _write_parquet(pd.DataFrame({"time": s.time, name: s.value}), p,
+                           {"time": "s", name: s.units}, meta | {"stream": name})
         written.append(p)
+    ev = events_table(run)
+    p = out / f"{stem}.events.{'csv' if fmt == 'csv' else 'parquet'}"
+    if fmt == "csv":
+        ev.rename(columns={"time": "time (s)"}).to_csv(p, index=False)
     else:
-        for name, s in run.streams.items():
-            df = pd.DataFrame({"time (s)": s.time, f"{name} ({s.units})": s.value})
-            p = out / f"{stem}.{name}.{'csv' if fmt == 'csv' else 'parquet'}"
-            if fmt == "csv":
-                df.to_csv(p, index=False)
-            elif fmt == "parquet":
-                df.to_parquet(p, index=False)
-            else:
-                raise ValueError(f"format must be csv, netcdf or parquet, got {fmt!r}")
-            written.append(p)
+        _write_parquet(ev, p, {"time": "s"}, meta | {"table": "events"})
+    written.append(p)
     if run.results:
-        p = out / f"{stem}.results.csv"
-        pd.DataFrame(results_table(run.results)).to_csv(p, index=False)
+        rows = pd.DataFrame(results_table(run.results))
+        p = out / f"{stem}.results.{'csv' if fmt == 'csv' else 'parquet'}"
+        if fmt == "csv":
+            rows.to_csv(p, index=False)
+        else:
+            units = run.results.get("units") if isinstance(run.results.get("units"), dict) else {}
+            plain = {c: c.split(" (")[0] for c in rows.columns}
+            rows = rows.rename(columns=plain).astype({"row": str})
+            for c in rows.columns:
+                if rows[c].dtype == object and c != "row":
+                    rows[c] = rows[c].map(lambda x: x if isinstance(x, (int, float)) or x is None
+                                          else str(x))
+                    try:
+                        rows[c] = rows[c].astype(float)
+                    except (TypeError, ValueError):
+                        rows[c] = rows[c].astype(str)
+            _write_parquet(rows, p, {c: str(units.get(c, "")) for c in rows.columns},
+                           meta | {"table": "results"})
         written.append(p)
-    meta = {k: run.meta(k) for k in ("protocol", "status", "start_time", "end_time", "operator",
-                                     "sample", "settings", "capillab_version", "format_version")}
     meta["streams"] = {n: {"units": s.units, "samples": len(s.time)} for n, s in run.streams.items()}
+    meta["events"] = len(run.events)
     p = out / f"{stem}.metadata.json"
     p.write_text(json.dumps(meta, indent=2, default=str))
     written.append(p)

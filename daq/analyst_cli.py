@@ -48,6 +48,7 @@ def add_parsers(sub) -> None:
     r.set_defaults(func=cmd_report)
     e = sub.add_parser("export", help="streams and results as CSV, netCDF or Parquet tables")
     e.add_argument("runs", nargs="+", metavar="RUN")
-    e.add_argument("--format", choices=["csv", "netcdf", "parquet"], default="csv")
+    e.add_argument("--format", choices=["csv", "netcdf", "parquet", "tidy-csv"], default="csv",
+                   help="tidy-csv: one file, a metadata header and one row per sample, event, result")
     e.add_argument("--out", default="export", help="folder for the tables (default: export)")
     e.set_defaults(func=cmd_export)

@@ -1,77 +1,356 @@
-"""NeXus conventions in the run file, so silx, h5web and NeXpy plot it by default (NeXus NXDL:
-NXroot, NXentry, NXdata with @signal/@axes, @default chains; https://manual.nexusformat.org).
+"""The NeXus view of a run file (NeXus base classes, https://manual.nexusformat.org), so strict
+tools (nexusformat's ``nxvalidate``/``nxcheck``, pynxtools) accept it and silx, h5web and NeXpy
+plot it by default. The raw layout of docs/run-file.md (``/streams``, ``/events``,
+``/results``, ``/analyses``, ``/images``, root attributes) is capillab's own and stays where it
+is, as plain HDF5 groups (NXroot allows NXentry groups only); ``/entry`` describes the run in
+NeXus terms and links to the raw data:
 
-- every ``streams/<name>`` group is an NXdata: ``@signal = "value"``, ``@axes = "time"``;
-- ``/entry`` is an NXentry whose ``@default`` NXdata is the protocol's main curve: force against
-  stage position (pull-off), gain against frequency (harmonic), force against shift
-  (lateral-static), else the first stream against time. Its datasets are soft links to the
-  raw data where they can be, derived arrays otherwise;
-- the root's ``@default`` names the entry. Raw data is never modified.
+- ``/entry`` (NXentry): ``title``, ``entry_identifier_uuid`` (the run's uid), ``start_time``,
+  ``end_time``, ``duration``, ``program_name`` (with ``@version`` and ``@configuration``: the
+  git commit), ``experiment_description`` (the protocol), ``collection_description`` (status
+  and reason); no ``definition`` (capillab's layout is no NeXus application definition);
+- ``/entry/sample`` (NXsample): the ``[sample]`` table, numbers with ``@units``;
+- ``/entry/instrument`` (NXinstrument): one NXcollection per instrument with its identity
+  (``*IDN?``, model, firmware) and its bench-file settings;
+- ``/entry/parameters`` (NXparameters): the protocol settings with their units;
+- ``/entry/user`` (NXuser): the operator;
+- ``/entry/streams`` (NXcollection): a soft link per ``/streams/<name>`` (each an NXdata,
+  ``@signal = "value"``, ``@axes = "time"``);
+- ``/entry/results`` (NXcollection): soft links to the numeric ``/results`` datasets, and
+  ``<name>_errors`` beside every ``<name>`` that has a ``<name>_std``;
+- ``/entry/analysis_vNNN`` (NXprocess): each analysis version, its program, version, date and
+  code identity;
+- ``/entry/main`` (NXdata, the ``@default``): the protocol's headline relation as the protocol
+  declares it (``Protocol.NEXUS_PLOT``: signal and axis, results keys or ``streams:<name>``),
+  with ``<signal>_errors`` from ``<signal>_std``; the first stream against time when the
+  protocol declares none or its results lack the keys.
+
+``/entry`` is derived: it is rebuilt whenever results are written. Raw data is never modified.
 """
 from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import tomllib
 
 import h5py
 import numpy as np
 
+from capillab import __version__
+
+RAW_GROUPS = ("streams", "results", "analyses", "images")
+
+
+def _text(v) -> str:
+    return v.decode("utf-8", "replace") if isinstance(v, bytes) else ("" if v is None else str(v))
+
+
+def _json_attr(f: h5py.File, key: str, default=None):
+    raw = f.attrs.get(key)
+    if raw is None:
+        return default
+    try:
+        return json.loads(_text(raw))
+    except ValueError:
+        return default
+
 
 def mark_streams(f: h5py.File) -> None:
+    """Each ``streams/<name>`` an NXdata; the raw groups themselves carry no NX_class (files of
+    format <= 1.1 marked ``/streams`` and ``/results`` NXcollection, which NXroot refuses)."""
+    for name in RAW_GROUPS:
+        if name in f and isinstance(f.get(name, getlink=True), h5py.HardLink) \
+                and "NX_class" in f[name].attrs:
+            del f[name].attrs["NX_class"]
     if "streams" not in f:
         return
-    f["streams"].attrs["NX_class"] = "NXcollection"
     for grp in f["streams"].values():
         grp.attrs["NX_class"] = "NXdata"
         grp.attrs["signal"] = "value"
         grp.attrs["axes"] = "time"
 
 
-def _curve(f: h5py.File, protocol: str, results: dict | None):
-    """(title, signal name, signal data or link, signal units, axis name, axis data, axis units)."""
-    s = f.get("streams", {})
-    r = results or {}
-    if protocol == "pull-off" and "force" in s and "stage_position" in s and s["force/time"].shape[0] > 1:
-        tf, tp = s["force/time"][...], s["stage_position/time"][...]
-        n = min(len(tf), s["force/value"].shape[0])
-        if len(tp) > 1:
-            pos = np.interp(tf[:n], tp, s["stage_position/value"][: len(tp)])
-            return ("force against stage position", "force", h5py.SoftLink("/streams/force/value"), "N",
-                    "stage_position", pos, "m")
-    if protocol == "harmonic" and r.get("frequencies"):
-        return ("transfer function gain", "gain", np.asarray(r["gain"], float), "N/m",
-                "frequency", np.asarray(r["frequencies"], float), "Hz")
-    if protocol == "lateral-static" and r.get("shift"):
-        return ("lateral force against shift", "force", np.asarray(r["force"], float), "N",
-                "shift", np.asarray(r["shift"], float), "m")
-    for name, grp in s.items():
-        if grp["time"].shape[0] > 1:
-            return (f"{name} against time", name, h5py.SoftLink(f"/streams/{name}/value"),
-                    str(grp.attrs.get("units", "")), "time", h5py.SoftLink(f"/streams/{name}/time"), "s")
+def _plot_spec(protocol: str):
+    """The protocol's declared default plot ``(signal, axis)`` or None."""
+    try:
+        from capillab import protocols
+
+        return getattr(protocols.load(protocol), "NEXUS_PLOT", None)
+    except (KeyError, ImportError, AttributeError):
+        return None
+
+
+def _numeric_list(value) -> np.ndarray | None:
+    if isinstance(value, (list, tuple)) and len(value) > 1 and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) or x is None for x in value):
+        return np.array([np.nan if x is None else x for x in value], dtype=float)
     return None
 
 
-def write_default_plot(f: h5py.File, protocol: str, results: dict | None) -> None:
-    """(Re)write ``/entry`` and the @default chain for the file's main curve."""
-    mark_streams(f)
-    f.attrs["NX_class"] = "NXroot"
-    if "entry" in f:
-        del f["entry"]
-    curve = _curve(f, protocol, results)
-    entry = f.create_group("entry")
-    entry.attrs["NX_class"] = "NXentry"
+def _curve(f: h5py.File, protocol: str, results: dict | None):
+    """{title, signal, data, units, errors, axis, axis_data, axis_units, axis_errors} or None."""
+    s = f.get("streams", {})
+    r = results or {}
+    units = r.get("units") if isinstance(r.get("units"), dict) else {}
+    spec = _plot_spec(protocol)
+    if spec:
+        sig, ax = spec
+        if sig.startswith("streams:") and ax.startswith("streams:"):
+            sn, an = sig.split(":", 1)[1], ax.split(":", 1)[1]
+            if sn in s and an in s and s[f"{sn}/time"].shape[0] > 1 and s[f"{an}/time"].shape[0] > 1:
+                tf, tp = s[f"{sn}/time"][...], s[f"{an}/time"][...]
+                n = min(len(tf), s[f"{sn}/value"].shape[0])
+                pos = np.interp(tf[:n], tp, s[f"{an}/value"][: len(tp)])
+                return {"title": f"{sn} against {an}", "signal": sn,
+                        "data": h5py.SoftLink(f"/streams/{sn}/value"),
+                        "units": _text(s[sn].attrs.get("units", "")), "errors": None,
+                        "axis": an, "axis_data": pos, "axis_units": _text(s[an].attrs.get("units", "")),
+                        "axis_errors": None}
+        else:
+            y, x = _numeric_list(r.get(sig)), _numeric_list(r.get(ax))
+            if y is not None and x is not None and len(x) == len(y):
+                ey, ex = _numeric_list(r.get(f"{sig}_std")), _numeric_list(r.get(f"{ax}_std"))
+                return {"title": f"{sig} against {ax}", "signal": sig, "data": y,
+                        "units": str(units.get(sig, "")),
+                        "errors": ey if ey is not None and len(ey) == len(y) else None,
+                        "axis": ax, "axis_data": x, "axis_units": str(units.get(ax, "")),
+                        "axis_errors": ex if ex is not None and len(ex) == len(x) else None}
+    for name, grp in s.items():
+        if grp["time"].shape[0] > 1:
+            return {"title": f"{name} against time", "signal": name,
+                    "data": h5py.SoftLink(f"/streams/{name}/value"),
+                    "units": _text(grp.attrs.get("units", "")), "errors": None, "axis": "time",
+                    "axis_data": h5py.SoftLink(f"/streams/{name}/time"), "axis_units": "s",
+                    "axis_errors": None}
+    return None
+
+
+def _put(g: h5py.Group, name: str, value, units: str = "") -> None:
+    """A field from a JSON-like value: numbers (with units), text, lists; dicts as JSON text."""
+    if value is None or name in g:
+        return
+    if isinstance(value, bool):
+        g[name] = int(value)
+    elif isinstance(value, (int, float)):
+        g[name] = value
+    elif isinstance(value, str):
+        g[name] = value
+    elif isinstance(value, (list, tuple)) and value and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) for x in value):
+        g[name] = np.asarray(value, dtype=float)
+    elif isinstance(value, (list, tuple)) and value and all(isinstance(x, str) for x in value):
+        g[name] = ", ".join(value)
+    else:
+        g[name] = json.dumps(value, default=str)
+    if units and isinstance(value, (int, float, list, tuple)) and not isinstance(value, bool) \
+            and not isinstance(g[name][()], bytes):
+        g[name].attrs["units"] = units
+
+
+def _iso(text: str) -> str | None:
+    """An ISO 8601 date-time NeXus accepts (NX_DATE_TIME), or None."""
+    try:
+        return _dt.datetime.fromisoformat(text).isoformat()
+    except (TypeError, ValueError):
+        return None
+
+
+def _entry_fields(f: h5py.File, entry: h5py.Group, protocol: str) -> None:
     entry["title"] = f"{protocol} run"
-    entry["definition"] = "capillab-run"
-    f.attrs["default"] = "entry"
+    uid = _text(f.attrs.get("uid", ""))
+    if uid:
+        entry["entry_identifier_uuid"] = uid
+    for key in ("start_time", "end_time"):
+        t = _iso(_text(f.attrs.get(key, "")))
+        if t:
+            entry[key] = t
+    duration = f.attrs.get("duration")
+    if isinstance(duration, (int, float, np.floating)) and math.isfinite(float(duration)):
+        entry["duration"] = int(round(float(duration)))   # NX_INT; the root keeps the float
+        entry["duration"].attrs["units"] = "s"
+    entry["experiment_description"] = f"capillab protocol {protocol}"
+    status, reason = _text(f.attrs.get("status", "")), _text(f.attrs.get("reason", ""))
+    entry["collection_description"] = f"status {status}" + (f": {reason}" if reason else "")
+    entry["program_name"] = "capillab"
+    code = _json_attr(f, "software", {}) or {}
+    entry["program_name"].attrs["version"] = str(code.get("capillab") or
+                                                 _text(f.attrs.get("capillab_version", __version__)))
+    if code.get("git_commit"):
+        entry["program_name"].attrs["configuration"] = (
+            f"git {code['git_commit']}" + (" (modified)" if code.get("git_dirty") else ""))
+
+
+def _sample(f: h5py.File, entry: h5py.Group) -> None:
+    sample = _json_attr(f, "sample", {}) or {}
+    if not isinstance(sample, dict):
+        return
+    from capillab.analysis.runfile import SAMPLE_UNITS
+
+    units = _json_attr(f, "sample_units", None)
+    if not isinstance(units, dict):
+        units = SAMPLE_UNITS
+    g = entry.create_group("sample")
+    g.attrs["NX_class"] = "NXsample"
+    g["name"] = str(sample.get("name") or sample.get("liquid") or "sample")
+    if sample.get("notes"):
+        g["description"] = str(sample["notes"])
+    for key, value in sample.items():
+        if key in ("name", "notes"):
+            continue
+        _put(g, key, value, str(units.get(key, "")))
+    liquid = _json_attr(f, "liquid", None)
+    if isinstance(liquid, dict):
+        c = g.create_group("liquid_properties")
+        c.attrs["NX_class"] = "NXcollection"
+        for key, value in liquid.items():
+            _put(c, key, value)
+
+
+def _instrument(f: h5py.File, entry: h5py.Group) -> None:
+    ids = _json_attr(f, "instruments", {}) or {}
+    try:
+        bench = tomllib.loads(_text(f.attrs.get("bench_config", "")))
+    except tomllib.TOMLDecodeError:
+        bench = {}
+    tables = bench.get("instruments") if isinstance(bench.get("instruments"), dict) else {}
+    names = list(dict.fromkeys([*tables, *(ids if isinstance(ids, dict) else {})]))
+    g = entry.create_group("instrument")
+    g.attrs["NX_class"] = "NXinstrument"
+    g["name"] = "capillab bench" + (" (simulated)" if _json_attr(f, "simulated", False) is True else "")
+    roles = bench.get("roles") if isinstance(bench.get("roles"), dict) else {}
+    for name in names:
+        c = g.create_group(_safe(name))
+        c.attrs["NX_class"] = "NXcollection"
+        ident = ids.get(name) if isinstance(ids, dict) else None
+        if isinstance(ident, dict):
+            for key, value in ident.items():
+                _put(c, _safe(key), value)
+        for key, value in (tables.get(name) or {}).items():
+            if "password" in key.lower():
+                continue
+            _put(c, _safe(key if key not in c else f"setting_{key}"), value)
+        mine = [r for r, inst in roles.items() if inst == name]
+        if mine and "roles" not in c:
+            c["roles"] = ", ".join(mine)
+
+
+def _safe(name: str) -> str:
+    out = "".join(ch if ch.isalnum() or ch == "_" else "_" for ch in str(name))
+    return out if out and not out[0].isdigit() else f"_{out}"
+
+
+def _parameters(f: h5py.File, entry: h5py.Group) -> None:
+    settings = _json_attr(f, "settings", None)
+    if not isinstance(settings, dict) or not settings:
+        return
+    units = _json_attr(f, "settings_units", {}) or {}
+    g = entry.create_group("parameters")
+    g.attrs["NX_class"] = "NXparameters"
+    for key, value in settings.items():
+        _put(g, _safe(key), value, str(units.get(key, "")) if isinstance(units, dict) else "")
+
+
+def _user(f: h5py.File, entry: h5py.Group) -> None:
+    operator = _text(f.attrs.get("operator", ""))
+    if operator:
+        g = entry.create_group("user")
+        g.attrs["NX_class"] = "NXuser"
+        g["name"] = operator
+        g["role"] = "operator"
+
+
+def _links(f: h5py.File, entry: h5py.Group) -> None:
+    if "streams" in f and len(f["streams"]):
+        g = entry.create_group("streams")
+        g.attrs["NX_class"] = "NXcollection"
+        for name in f["streams"]:
+            g[name] = h5py.SoftLink(f"/streams/{name}")
+    if "results" in f:
+        res = f["results"]
+        g = entry.create_group("results")
+        g.attrs["NX_class"] = "NXcollection"
+        for name, ds in res.items():
+            if isinstance(ds, h5py.Dataset):
+                g[name] = h5py.SoftLink(f"/results/{name}")
+        for name in list(res):
+            std = f"{name}_std"
+            if std in res and isinstance(res[name], h5py.Dataset) and f"{name}_errors" not in g \
+                    and res[std].shape == res[name].shape:
+                g[f"{name}_errors"] = h5py.SoftLink(f"/results/{std}")
+    if "analyses" in f:
+        for vname, v in f["analyses"].items():
+            p = entry.create_group(f"analysis_{vname}")
+            p.attrs["NX_class"] = "NXprocess"
+            p["program"] = "capillab"
+            code = {}
+            try:
+                code = json.loads(_text(v.attrs.get("software", "{}")))
+            except ValueError:
+                pass
+            p["version"] = str(code.get("capillab") or _text(v.attrs.get("capillab_version", "")))
+            p["sequence_index"] = int(v.attrs.get("version", 0))
+            created = _iso(_text(v.attrs.get("created", "")))
+            if created:
+                p["date"] = created
+            note = p.create_group("notes")
+            note.attrs["NX_class"] = "NXnote"
+            note["type"] = "application/json"
+            note["description"] = ("parameters, changes and code identity of analysis version "
+                                   f"{int(v.attrs.get('version', 0))}; results in /analyses/{vname}")
+            note["data"] = json.dumps({"parameters": json.loads(_text(v.attrs.get("parameters", "{}"))),
+                                       "changed": json.loads(_text(v.attrs.get("changed", "{}"))),
+                                       "software": code})
+
+
+def _default_plot(f: h5py.File, entry: h5py.Group, protocol: str, results: dict | None) -> None:
+    curve = _curve(f, protocol, results)
     if curve is None:
         return
-    title, sig, sig_data, sig_units, ax, ax_data, ax_units = curve
     d = entry.create_group("main")
     d.attrs["NX_class"] = "NXdata"
+    sig, ax = curve["signal"], curve["axis"]
+    if ax == sig:
+        ax = f"{ax}_axis"
     d.attrs["signal"] = sig
     d.attrs["axes"] = [ax]
-    d.attrs["title"] = title
+    d.attrs["title"] = curve["title"]
+    d["title"] = curve["title"]
     entry.attrs["default"] = "main"
-    d[sig] = sig_data
-    d[ax] = ax_data
-    if not isinstance(sig_data, h5py.SoftLink):
-        d[sig].attrs["units"] = sig_units
-    if not isinstance(ax_data, h5py.SoftLink):
-        d[ax].attrs["units"] = ax_units
+    d[sig] = curve["data"]
+    d[ax] = curve["axis_data"]
+    if not isinstance(curve["data"], h5py.SoftLink) and curve["units"]:
+        d[sig].attrs["units"] = curve["units"]
+    if not isinstance(curve["axis_data"], h5py.SoftLink) and curve["axis_units"]:
+        d[ax].attrs["units"] = curve["axis_units"]
+    for name, err, unit in ((sig, curve["errors"], curve["units"]),
+                            (ax, curve["axis_errors"], curve["axis_units"])):
+        if err is not None:
+            d[f"{name}_errors"] = err
+            if unit:
+                d[f"{name}_errors"].attrs["units"] = unit
+
+
+def write_default_plot(f: h5py.File, protocol: str, results: dict | None) -> None:
+    """(Re)write ``/entry`` (the NeXus view) and the root's NXroot attributes and @default."""
+    mark_streams(f)
+    f.attrs["NX_class"] = "NXroot"
+    f.attrs["default"] = "entry"
+    f.attrs["file_name"] = _text(f.filename).rsplit("/", 1)[-1]
+    f.attrs["file_time"] = _iso(_text(f.attrs.get("start_time", ""))) or \
+        _dt.datetime.now(_dt.timezone.utc).isoformat()
+    f.attrs["file_update_time"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    f.attrs["creator"] = "capillab"
+    f.attrs["creator_version"] = __version__
+    f.attrs["HDF_version"] = h5py.version.hdf5_version
+    if "entry" in f:
+        del f["entry"]
+    entry = f.create_group("entry")
+    entry.attrs["NX_class"] = "NXentry"
+    _entry_fields(f, entry, protocol)
+    _sample(f, entry)
+    _instrument(f, entry)
+    _parameters(f, entry)
+    _user(f, entry)
+    _links(f, entry)
+    _default_plot(f, entry, protocol, results)

@@ -20,7 +20,9 @@ import numpy as np
 
 from capillab import __version__
 from capillab.analysis.events import EventKind
+from capillab.analysis.provenance import new_uid, software
 from capillab.analysis.runfile import (
+    SAMPLE_UNITS,
     RunFileError,
     check_file,
     consistent_length,
@@ -28,7 +30,7 @@ from capillab.analysis.runfile import (
     swmr_copy,
 )
 
-FORMAT_VERSION = "1.1"
+FORMAT_VERSION = "1.2"
 IMAGE_SCALE = 256.0
 FILE_MODE = 0o644
 EVENT_DTYPE = np.dtype([("time", "<f8"), ("kind", "S24"), ("cycle", "<i4"), ("detail", "S232"),
@@ -107,9 +109,15 @@ class RunRecorder:
         f.attrs["reason"] = ""
         f.attrs["clock"] = "monotonic seconds since start_time"
         f.attrs["clock_origin_monotonic"] = self.t0
+        f.attrs["uid"] = self.uid = new_uid()
+        f.attrs["software"] = json.dumps(software())
+        metadata = dict(metadata)
+        if isinstance(metadata.get("sample"), dict) and "sample_units" not in metadata:
+            metadata["sample_units"] = {k: SAMPLE_UNITS[k] for k in metadata["sample"]
+                                        if SAMPLE_UNITS.get(k)}
         for key, value in metadata.items():
             f.attrs[key] = value if isinstance(value, str) else json.dumps(value, default=float)
-        g = f.create_group("streams")
+        g = f.create_group("streams")   # plain HDF5 group (NXroot allows NXentry only)
         for name, unit in streams.items():
             sg = g.create_group(name)
             sg.attrs["units"] = unit
@@ -313,8 +321,7 @@ def write_results(f: h5py.File, results: dict) -> None:
     whole object as JSON text in ``results.attrs['json']``."""
     if "results" in f:
         del f["results"]
-    g = f.create_group("results")
-    g.attrs["NX_class"] = "NXcollection"
+    g = f.create_group("results")       # plain HDF5 group; /entry/results links to it (NeXus)
     g.attrs["json"] = json.dumps(results, default=float)
     units = results.get("units") if isinstance(results.get("units"), dict) else {}
     for key, value in results.items():

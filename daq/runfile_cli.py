@@ -55,6 +55,14 @@ def cmd_analyze(args) -> int:
     settings, sample = _pairs(args.set, "--set"), _pairs(args.sample, "--sample")
     if args.jobs < 1:
         raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")
+    stored = None
+    if args.version is not None:
+        if len(paths) != 1 or settings or sample:
+            raise ConfigError("--version N: one run file, without --set or --sample (the version's "
+                              "own parameters are used)")
+        stored = _stored_version(paths[0], args.version)
+        params = stored.get("parameters") or {}
+        settings, sample = dict(params.get("settings") or {}), dict(params.get("sample") or {})
     if len(paths) == 1 and args.jobs == 1 and not args.scheduler and not args.csv:
         row = analyse_path(str(paths[0]), settings, sample, args.write)
         if row.get("config_error"):
@@ -72,6 +80,17 @@ def cmd_analyze(args) -> int:
                   file=sys.stderr)
         if row.get("version"):
             print(f"{paths[0]}: analysis version {row['version']} written", file=sys.stderr)
+        differs = []
+        if stored is not None:
+            from .output import clean
+
+            differs = differences(clean(result), stored["results"])
+            if differs:
+                print(printable(f"{paths[0]}: does not reproduce analysis version {args.version}: "
+                                + ", ".join(differs[:8]) + (" ..." if len(differs) > 8 else "")),
+                      file=sys.stderr)
+            else:
+                print(f"{paths[0]}: reproduces analysis version {args.version}", file=sys.stderr)
         if args.json:
             print_json(result)
         else:
@@ -82,6 +101,8 @@ def cmd_analyze(args) -> int:
                 print("unfinished run: only the cycles completed before the file was left are shown")
             for key, (old, new) in (row.get("changed") or {}).items():
                 print(f"changed: {key} {old!r} -> {new!r}")
+        if differs:
+            return 1
         return 0 if row["status"] in ("completed", "running", "crashed") else 1
     rows = analyse_many(paths, settings, sample, args.write, args.jobs, args.scheduler,
                         progress=sys.stderr.isatty())
@@ -102,6 +123,45 @@ def cmd_analyze(args) -> int:
                                if k not in ("file", "protocol", "status", "ok", "error") and v is not None)
             print(printable(f"{r['file']:<40} {r['protocol']:<16} {r['status']:<10} {values or state}"))
     return 0 if all(r["ok"] for r in table) else 1
+
+
+def _stored_version(path, number: int) -> dict:
+    from capillab.analysis.versions import read_version
+
+    try:
+        return read_version(path, number)
+    except KeyError as exc:
+        raise ConfigError(printable(exc.args[0])) from None
+    except OSError as exc:
+        raise ConfigError(printable(f"{path}: cannot read its analysis versions ({exc})")) from None
+
+
+def differences(new, old, rel: float = 1e-9, prefix: str = "") -> list[str]:
+    """The keys where two result objects differ (numbers to ``rel``; NaN equals NaN/null)."""
+    import math
+
+    def num(x):
+        return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+    if isinstance(new, dict) and isinstance(old, dict):
+        out = []
+        for k in dict.fromkeys([*old, *new]):
+            if k not in new or k not in old:
+                out.append(f"{prefix}{k}")
+            else:
+                out += differences(new[k], old[k], rel, f"{prefix}{k}.")
+        return out
+    key = prefix.rstrip(".") or "(result)"
+    if isinstance(new, list) and isinstance(old, list):
+        if len(new) != len(old):
+            return [key]
+        return [key] if any(differences(a, b, rel, "x.") for a, b in zip(new, old)) else []
+    none_like = (lambda x: x is None or (isinstance(x, float) and math.isnan(x)))
+    if none_like(new) and none_like(old):
+        return []
+    if num(new) and num(old):
+        return [] if math.isclose(new, old, rel_tol=rel, abs_tol=0.0) else [key]
+    return [] if new == old else [key]
 
 
 def _versions(run) -> list[dict]:
@@ -134,13 +194,41 @@ def cmd_info(args) -> int:
         info["note"] = "recovered copy of a run whose process died"
     elif run.status == "running":
         info["note"] = "unfinished: the run never closed its file (crashed while closing it)"
+    info["uid"] = run.uid
+    software = run.meta("software")
+    if isinstance(software, dict):
+        info["software"] = software
+    if args.version is not None:
+        shown = next((v for v in info["analyses"] if v["version"] == args.version), None)
+        if shown is None:
+            have = ", ".join(str(v["version"]) for v in info["analyses"]) or "none"
+            raise ConfigError(printable(f"{run.path}: no analysis version {args.version} (versions: {have})"))
+        if args.json:
+            print_json(shown)
+            return 0
+        from capillab import protocols
+
+        print(f"{'analysis':>16}: v{shown['version']:03d} {printable(shown['created'])}")
+        code = shown.get("software") or {"capillab": shown.get("capillab_version")}
+        print(f"{'software':>16}: {printable(_software_line(code))}")
+        changed = ", ".join(f"{k} {a!r} -> {b!r}" for k, (a, b) in shown["changed"].items()) or "as recorded"
+        print(f"{'parameters':>16}: {printable(changed)}")
+        if shown.get("origin"):
+            print(f"{'origin':>16}: {printable(shown['origin'])}")
+        try:
+            print(protocols.load(run.protocol).summary(shown["results"]))
+        except KeyError:
+            print_json(shown["results"])
+        return 0
     if args.json:
         print_json(info)
         return 0
-    for key in ("file", "protocol", "status", "reason", "start_time", "end_time", "operator",
+    for key in ("file", "uid", "protocol", "status", "reason", "start_time", "end_time", "operator",
                 "format_version", "capillab_version"):
         if info.get(key):
             print(f"{key:>16}: {printable(info[key])}")
+    if "software" in info:
+        print(f"{'software':>16}: {printable(_software_line(info['software']))}")
     if "note" in info:
         print(f"{'note':>16}: {info['note']}")
     for name, s in info["streams"].items():
@@ -151,8 +239,18 @@ def cmd_info(args) -> int:
     print(f"{'events':>16}: " + ", ".join(f"{printable(k)} x{v}" for k, v in kinds.items()))
     for v in info["analyses"]:
         changed = ", ".join(f"{k} {a!r} -> {b!r}" for k, (a, b) in v["changed"].items()) or "as recorded"
-        print(f"{'analysis':>16}: v{v['version']} {v['created']} ({printable(changed)})")
+        print(f"{'analysis':>16}: v{v['version']:03d} {printable(v['created'])} ({printable(changed)})")
     return 0
+
+
+def _software_line(code: dict) -> str:
+    text = f"capillab {code.get('capillab', '?')}"
+    if code.get("git_commit"):
+        text += f" (git {code['git_commit'][:12]}{', modified' if code.get('git_dirty') else ''})"
+    packages = code.get("packages") or {}
+    if packages:
+        text += "; " + ", ".join(f"{k} {v}" for k, v in packages.items())
+    return text
 
 
 def cmd_runs(args) -> int:
@@ -249,6 +347,9 @@ def add_parsers(sub) -> None:
     a.add_argument("--sample", action="append", default=[], metavar="KEY=VALUE",
                    help="a [sample] value (contact angle, volume, liquid)")
     a.add_argument("--write", action="store_true", help="append the analysis as a new version")
+    a.add_argument("--version", type=int, metavar="N",
+                   help="reanalyse with analysis version N's parameters and compare with it "
+                        "(0: the analysis made during the run)")
     a.add_argument("--jobs", type=int, default=1, help="worker processes (dask.distributed)")
     a.add_argument("--scheduler", help="address of a running dask scheduler (tcp://HOST:8786)")
     a.add_argument("--csv", action="store_true", help="the table of results as CSV")
@@ -257,6 +358,7 @@ def add_parsers(sub) -> None:
 
     i = sub.add_parser("info", help="describe a run file")
     i.add_argument("file")
+    i.add_argument("--version", type=int, metavar="N", help="show analysis version N as stored")
     i.add_argument("--json", action="store_true")
     i.set_defaults(func=cmd_info)
 

@@ -152,6 +152,8 @@ def execute(prepared: Prepared, operator: Operator | None = None, listeners=(),
             "operator": req.operator_name, "sample": prepared.bench.sample, "settings": prepared.settings,
             "protocol_config": json.dumps(prepared.settings, default=float),
             "bench_config": prepared.bench_text, "simulated": bool(req.sim),
+            "settings_units": {k: spec.unit for k, spec in proto_cls.SETTINGS.items()
+                               if k in prepared.settings and spec.unit},
         }
         if prepared.liquid:
             metadata["liquid"] = prepared.liquid
@@ -211,8 +213,11 @@ def analyse_into(outcome: Outcome, write: bool) -> None:
         return
     outcome.analysis = result
     if write:
+        from capillab.analysis.versions import write_version
+
         from .nexus import write_default_plot
 
+        write_version(outcome.run_file, clean(result), {}, {}, number=0)   # v000: the run's own
         with h5py.File(outcome.run_file, "r+") as f:
             write_results(f, clean(result))
             write_default_plot(f, run.protocol, clean(result))

@@ -59,6 +59,7 @@ from .motion import prepare_stage, wait_on_target
 
 class AcousticWire(Protocol):
     NAME = "acoustic-wire"
+    NEXUS_PLOT = ("acoustic_force", "position")   # NeXus default plot (daq/nexus.py): signal, axis
     BENCH = "acoustic"
     SETTINGS = {
         "start": Setting(0.0, "m", help="stage position of the first step"),

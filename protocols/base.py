@@ -15,6 +15,10 @@ class Protocol:
     OPTIONAL_ROLES: dict[str, tuple[type, ...]] = {}
     STREAMS: dict[str, str] = {}
     SOURCES: dict[str, str] = {}          # stream -> the role whose instrument delivers it
+    #: the run file's NeXus default plot, the protocol's headline relation: (signal, axis), each
+    #: a results key (``<signal>_std`` gives the error bars) or ``streams:<name>``; None: the
+    #: first stream against time (daq/nexus.py)
+    NEXUS_PLOT: tuple[str, str] | None = None
 
     def __init__(self, settings: dict):
         self.s = settings

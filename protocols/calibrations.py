@@ -62,6 +62,7 @@ def _sensor_identity(run, role: str) -> dict:
 
 class CalibrateBeam(Protocol):
     NAME = "calibrate-beam"
+    NEXUS_PLOT = ("deflection", "masses")   # NeXus default plot (daq/nexus.py): signal, axis
     BENCH = "pull-off"
     STREAMS = {"deflection": "m"}
     ROLES = {"stage": (Positioner,), "force": (BeamForceSensor,)}

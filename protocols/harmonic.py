@@ -40,6 +40,7 @@ def parse_frequencies(text: str) -> list[float]:
 
 class Harmonic(Protocol):
     NAME = "harmonic"
+    NEXUS_PLOT = ("gain", "frequencies")   # NeXus default plot (daq/nexus.py): signal, axis
     BENCH = "harmonic"
     SETTINGS = {
         "frequencies": Setting("1:1000:7", kind=str, each="Hz", gt=0, help="start:stop:count (log-spaced, Hz) or f1,f2,..."),

@@ -51,6 +51,7 @@ class _Lateral(Protocol):
 
 class LateralStatic(_Lateral):
     NAME = "lateral-static"
+    NEXUS_PLOT = ("force", "shift")   # NeXus default plot (daq/nexus.py): signal, axis
     SETTINGS = {**_Lateral.COMMON,
                 "shifts": Setting("0um:60um:7", kind=str, each="m", help="pad shifts e, start:stop:count or one value"),
                 "settle": Setting(2.0, "s", ge=0, help="wait after each step"),

@@ -41,6 +41,7 @@ from .motion import BoundedMove
 
 class AfmPullOff(Protocol):
     NAME = "afm-pull-off"
+    NEXUS_PLOT = ("pull_off_force", "humidity")   # NeXus default plot (daq/nexus.py): signal, axis
     BENCH = "afm"
     STREAMS = {"lever_signal": "V", "stage_position": "m", "thermal": "V", "humidity": "1", "temperature": "K"}
     SOURCES = {"lever_signal": "lever", "stage_position": "stage", "thermal": "daq", "humidity": "hygrometer",

@@ -24,6 +24,7 @@ from .motion import BoundedMove, clamped_travel, prepare_stage
 
 class PullOff(Protocol):
     NAME = "pull-off"
+    NEXUS_PLOT = ("streams:force", "streams:stage_position")   # NeXus default plot (daq/nexus.py): signal, axis
     BENCH = "pull-off"
     STREAMS = {"force": "N", "deflection": "m", "stage_position": "m"}
     ROLES = {"force": (ForceSensor,), "stage": (Positioner,)}

@@ -24,7 +24,7 @@ def test_layout_and_final_status(tmp_path):
     rec.close("completed", results={"pull_off_force": [1e-4, 2e-4], "units": {"pull_off_force": "N"}})
     with h5py.File(path, "r") as f:
         assert f.attrs["status"] == "completed"
-        assert f.attrs["format_version"] == "1.1"
+        assert f.attrs["format_version"] == "1.2"
         assert f["streams/force/value"].attrs["units"] == "N"
         assert f["streams/force"].attrs["rate"] == pytest.approx(100.0)
         assert f["streams/force/value"].shape == (10,)

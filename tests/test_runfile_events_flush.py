@@ -36,7 +36,7 @@ def test_events_carry_value_and_units(tmp_path):
     assert 0 <= events[3].time < 60 and math.isnan(events[3].value)
     assert read_run(path).events_of(EventKind.MASS) == [events[1]]
     with h5py.File(path, "r") as f:
-        assert f.attrs["format_version"] == "1.1"
+        assert f.attrs["format_version"] == "1.2"
         assert f["events"].dtype["value"] == np.dtype("<f8")
 
 

@@ -1,0 +1,98 @@
+"""Exports any tool reads (issue 28): netCDF4/HDF5 that h5netcdf, netCDF4 and xarray open, CF
+style (Conventions, units on every variable, time as "seconds since START"), with results,
+sample and events; Parquet with units in the field metadata; events in every format; one tidy
+CSV with a metadata header; the run's uid in every export."""
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from test_nexus_files import make_run
+
+from capillab.analysis import tables
+from capillab.analysis.runfile import read_run
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    return read_run(make_run(tmp_path_factory.mktemp("exp") / "p.h5"))
+
+
+def test_netcdf_is_netcdf4_and_cf(run, tmp_path):
+    xr = pytest.importorskip("xarray")
+    pytest.importorskip("h5netcdf")
+    (p,) = tables.export(run, tmp_path, "netcdf")
+    assert p.read_bytes()[:8] == b"\x89HDF\r\n\x1a\n"          # netCDF4 is HDF5
+    engines = ["h5netcdf"]
+    try:
+        import netCDF4  # noqa: F401
+        engines.append("netcdf4")
+    except ImportError:
+        pass
+    for engine in engines:
+        with xr.open_dataset(p, engine=engine) as ds:
+            assert ds.attrs["Conventions"].startswith("CF-")
+            assert ds.attrs["uid"] == run.uid and ds.attrs["protocol"] == "pull-off"
+            assert np.issubdtype(ds["time_force"].dtype, np.datetime64)     # CF time decoded
+            assert ds["force"].shape == run.streams["force"].value.shape
+            assert list(ds["event_kind"].values) == [e.kind for e in run.events]
+            assert ds["result_pull_off_force"].values == pytest.approx(run.results["pull_off_force"])
+            assert ds["sample_volume"].attrs["units"] == "m^3"
+    with xr.open_dataset(p, engine="h5netcdf", decode_times=False) as ds:
+        assert ds["time_force"].attrs["units"].startswith("seconds since 20")
+        assert ds["event_time"].attrs["units"] == ds["time_force"].attrs["units"]
+        assert ds["time_force"].values == pytest.approx(run.streams["force"].time)
+        numeric = [n for n in [*ds.data_vars, *ds.coords] if ds[n].dtype.kind in "fiu"]
+        assert numeric and all("units" in ds[n].attrs for n in numeric), \
+            [n for n in numeric if "units" not in ds[n].attrs]
+        assert ds["result_pull_off_force"].attrs["units"] == "N"
+        assert ds["result_volume"].attrs["ancillary_variables"] == "result_volume_std"
+        assert json.loads(ds.attrs["sample"])["liquid"] == "water"
+        assert ds.attrs["sample_liquid"] == "water"
+        cf = pytest.importorskip("cf_xarray")
+        assert cf and "time_force" in ds.cf.axes["T"] and "event_time" in ds.cf.coordinates["time"]
+
+
+def test_parquet_keeps_units_in_the_schema(run, tmp_path):
+    pq = pytest.importorskip("pyarrow.parquet")
+    files = tables.export(run, tmp_path, "parquet")
+    names = {p.name for p in files}
+    assert {"p.force.parquet", "p.events.parquet", "p.results.parquet", "p.metadata.json"} <= names
+    schema = pq.read_schema(tmp_path / "p.force.parquet")
+    assert schema.names == ["time", "force"]
+    assert schema.field("force").metadata[b"units"] == b"N"
+    assert schema.field("time").metadata[b"units"] == b"s"
+    meta = json.loads(schema.metadata[b"capillab"])
+    assert meta["uid"] == run.uid and meta["stream"] == "force"
+    ev = pq.read_table(tmp_path / "p.events.parquet")
+    assert ev.column("kind").to_pylist() == [e.kind for e in run.events]
+    assert ev.schema.field("time").metadata[b"units"] == b"s"
+    res = pq.read_table(tmp_path / "p.results.parquet")
+    assert res.schema.field("pull_off_force").metadata[b"units"] == b"N"
+    assert pd.read_parquet(tmp_path / "p.force.parquet")["force"].to_numpy() == pytest.approx(
+        run.streams["force"].value)
+
+
+def test_csv_exports_events_and_the_uid(run, tmp_path):
+    files = tables.export(run, tmp_path, "csv")
+    ev = pd.read_csv([p for p in files if p.name.endswith(".events.csv")][0])
+    assert list(ev.columns) == ["time (s)", "kind", "cycle", "value", "units", "detail"]
+    assert list(ev["kind"]) == [e.kind for e in run.events]
+    meta = json.loads((tmp_path / "p.metadata.json").read_text())
+    assert meta["uid"] == run.uid and meta["events"] == len(run.events)
+    assert meta["sample_units"]["volume"] == "m^3"
+
+
+def test_one_tidy_csv_with_a_metadata_header(run, tmp_path):
+    from capillab.daq.cli import main
+
+    assert main(["export", str(run.path), "--format", "tidy-csv", "--out", str(tmp_path)]) == 0
+    p = tmp_path / "p.tidy.csv"
+    header = [line for line in p.read_text().splitlines() if line.startswith("#")]
+    assert f"# uid: {run.uid}" in header and "# protocol: pull-off" in header
+    df = pd.read_csv(p, comment="#")
+    assert list(df.columns) == ["kind", "name", "time", "value", "units", "cycle", "detail"]
+    assert (df["kind"] == "stream").sum() == sum(len(s.time) for s in run.streams.values())
+    assert (df["kind"] == "event").sum() == len(run.events)
+    po = df[(df["kind"] == "result") & (df["name"] == "pull_off_force")]
+    assert list(po["units"]) == ["N", "N"] and list(po["cycle"]) == [0, 1]
