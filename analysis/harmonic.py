@@ -202,4 +202,11 @@ def analyze_run(run: Run, force_sensor_calibration: str | None = None) -> dict:
                        "force_sensor_resonance": "Hz", "force_sensor_resonance_std": "Hz"}
     for k in ("stiffness", "damping", "mass"):
         result["units"][k + "_std"] = result["units"][k]
+    result["units"].update({"reduced_chi2": "1", "force_sensor_gain": "1",
+                            "force_sensor_damping_ratio": "1", "force_sensor_damping_ratio_std": "1",
+                            "image_frames": "1", "image_valid_frames": "1"})
+    image_units = result.get("image_units") if isinstance(result.get("image_units"), dict) else {}
+    for key in list(result):                    # image_gap, image_volume, the four contact angles
+        if key.startswith("image_") and image_units.get(key[len("image_"):]):
+            result["units"][key] = image_units[key[len("image_"):]]
     return result

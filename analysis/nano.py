@@ -423,5 +423,9 @@ def analyze_run(run) -> dict:
     result["units"] = {"humidity": "fraction of saturation (0-1)", "pull_off_force": "N",
                        "pull_off_force_std": "N", "model_pull_off_force": "N", "slope": "N per unit RH",
                        "slope_std": "N per unit RH", "model_slope": "N per unit RH",
-                       "cantilever_stiffness": "N/m", "deflection_sensitivity": "V/m", "temperature": "K"}
+                       "cantilever_stiffness": "N/m", "deflection_sensitivity": "V/m", "temperature": "K",
+                       "model_capillary_force": "N", "model_van_der_waals_force": "N",
+                       "cantilever_stiffness_std": "N/m", "deflection_sensitivity_std": "V/m",
+                       "slope_fit_std": "N per unit RH", "intercept": "N", "thermal_resonance": "Hz",
+                       "thermal_quality": "1", "cycles_per_step": "1"}
     return result

@@ -244,4 +244,8 @@ def analyze_run(run) -> dict:
                settled=bool(run.events_of("settled")), liquid=liq.get("name"), status=run.status)
     if sample.get("temperature"):
         out["temperature"] = float(sample["temperature"])
+    out["units"].update({"contact_time": "s", "pixel_size": "m/px", "bore_radius_image": "m",
+                         "tube_radius": "m", "temperature": "K", "height_std": "m",
+                         "contact_angle_std": "deg", "jurin_agreement": "1", "frames": "1",
+                         "frames_failed": "1", "delta_aic": "1"})
     return out

@@ -10,7 +10,13 @@ from pathlib import Path
 from .errors import ConfigError
 
 HEADLINE = ("pull_off_force_mean", "pull_off_force_std", "model_pull_off_force", "cycles",
-            "stiffness", "damping", "mass", "lateral_stiffness", "tau_c", "tau_d", "pixel_size")
+            "stiffness", "damping", "mass", "lateral_stiffness", "tau_c", "tau_d", "pixel_size",
+            # afm-pull-off: the slope of pull-off force against humidity; capillary-rise: heights
+            "slope", "slope_std", "model_slope", "cantilever_stiffness", "equilibrium_height",
+            "jurin_height", "static_angle", "acoustic_pressure", "wire_stiffness",
+            "stiffness_z", "stiffness_x", "resonance", "damping_ratio", "sensitivity",
+            "advancing_angle", "receding_angle", "hysteresis", "hanging_height_ratio",
+            "contact_angle")
 
 
 def run_files(args: list[str]) -> list[Path]:
@@ -113,10 +119,14 @@ def headline(row: dict) -> dict:
     out = {"file": Path(row["file"]).name, "protocol": row.get("protocol", ""),
            "status": row.get("status", ""), "ok": row["ok"], "error": row.get("error", "")}
     result = row.get("result") or {}
+    units = result.get("units") if isinstance(result.get("units"), dict) else {}
+    shown = {}
     for key in HEADLINE:
         v = result.get(key)
         if isinstance(v, (int, float)) and not isinstance(v, bool):
             out[key] = v if math.isfinite(v) else None
+            shown[key] = str(units.get(key, ""))
+    out["units"] = shown
     return out
 
 

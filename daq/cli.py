@@ -126,6 +126,9 @@ def build_parser() -> argparse.ArgumentParser:
     from . import campaign_cli
 
     campaign_cli.add_parser(sub)
+    from . import catalog_cli
+
+    catalog_cli.add_parser(sub)
     return p
 
 

@@ -123,6 +123,12 @@ def _curve(f: h5py.File, protocol: str, results: dict | None):
                     "units": _text(grp.attrs.get("units", "")), "errors": None, "axis": "time",
                     "axis_data": h5py.SoftLink(f"/streams/{name}/time"), "axis_units": "s",
                     "axis_errors": None}
+    for name, grp in f.get("images", {}).items():
+        if "frames" in grp and grp["frames"].shape[0] > 0:
+            return {"title": f"{name} frames", "signal": "frames", "image": True,
+                    "data": h5py.SoftLink(f"/images/{name}/frames"), "units": "", "errors": None,
+                    "axis": "frame_time", "axis_data": h5py.SoftLink(f"/images/{name}/time"),
+                    "axis_units": "s", "axis_errors": None}
     return None
 
 
@@ -313,7 +319,9 @@ def _default_plot(f: h5py.File, entry: h5py.Group, protocol: str, results: dict 
     if ax == sig:
         ax = f"{ax}_axis"
     d.attrs["signal"] = sig
-    d.attrs["axes"] = [ax]
+    d.attrs["axes"] = [ax, ".", "."] if curve.get("image") else [ax]
+    if curve.get("image"):
+        d.attrs["interpretation"] = "image"
     d.attrs["title"] = curve["title"]
     d["title"] = curve["title"]
     entry.attrs["default"] = "main"

@@ -112,17 +112,29 @@ def cmd_analyze(args) -> int:
     elif args.csv:
         import csv
 
-        keys = list(dict.fromkeys(k for r in table for k in r))
-        w = csv.DictWriter(sys.stdout, fieldnames=keys)
+        fixed = ("file", "protocol", "status", "ok", "error")
+        units = {}
+        for r in table:
+            units.update({k: u for k, u in r["units"].items() if u})
+        keys = list(dict.fromkeys(k for r in table for k in r if k != "units"))
+        label = {k: f"{k} ({units[k]})" if units.get(k) and k not in fixed else k for k in keys}
+        w = csv.DictWriter(sys.stdout, fieldnames=[label[k] for k in keys])
         w.writeheader()
-        w.writerows(table)
+        w.writerows({label[k]: v for k, v in r.items() if k != "units"} for r in table)
     else:
         for r in table:
             state = "ok" if r["ok"] else f"FAILED: {r['error']}"
-            values = ", ".join(f"{k} {v:.6g}" for k, v in r.items()
-                               if k not in ("file", "protocol", "status", "ok", "error") and v is not None)
+            values = ", ".join(with_units(v, r["units"].get(k, ""), k) for k, v in r.items()
+                               if k not in ("file", "protocol", "status", "ok", "error", "units")
+                               and v is not None)
             print(printable(f"{r['file']:<40} {r['protocol']:<16} {r['status']:<10} {values or state}"))
     return 0 if all(r["ok"] for r in table) else 1
+
+
+def with_units(value: float, unit: str, key: str = "") -> str:
+    """``key value unit`` for a table (``6g``; units as the results give them)."""
+    text = f"{value:.6g}" + (f" {unit}" if unit and unit != "1" else "")
+    return f"{key} {text}" if key else text
 
 
 def _stored_version(path, number: int) -> dict:
@@ -281,10 +293,14 @@ def cmd_runs(args) -> int:
     if args.csv:
         import csv
 
-        keys = list(dict.fromkeys(k for r in rows for k in r))
-        w = csv.DictWriter(sys.stdout, fieldnames=keys)
+        units = {}
+        for r in rows:
+            units.update({k: u for k, u in (r.get("units") or {}).items() if u})
+        keys = list(dict.fromkeys(k for r in rows for k in r if k != "units"))
+        label = {k: f"{k} ({units[k]})" if units.get(k) else k for k in keys}
+        w = csv.DictWriter(sys.stdout, fieldnames=[label[k] for k in keys])
         w.writeheader()
-        w.writerows(rows)
+        w.writerows({label[k]: v for k, v in r.items() if k != "units"} for r in rows)
         return 0
     for r in rows:
         name = printable(r["file"])
@@ -293,8 +309,9 @@ def cmd_runs(args) -> int:
             continue
         dur = f"{r['duration']:.1f} s" if r["duration"] is not None else "-"
         status = r["status"] + ("*" if r["unfinished"] and r["status"] != "crashed" else "")
-        extra = "".join(f"  {k} {v:.6g}" for k, v in r.items()
-                        if k not in ("file", "ok", "protocol", "status", "start_time", "duration", "unfinished"))
+        extra = "".join(f"  {with_units(v, (r.get('units') or {}).get(k, ''), k)}" for k, v in r.items()
+                        if k not in ("file", "ok", "protocol", "status", "start_time", "duration",
+                                     "unfinished", "units"))
         print(f"{name:<40} {printable(r['protocol']):<12} {printable(status):<10} "
               f"{printable(r['start_time']):<30} {dur}{extra}")
     if any(r["ok"] and r["unfinished"] for r in rows):
@@ -317,7 +334,12 @@ def _headline_results(path) -> dict:
             results = json.loads(f["results"].attrs["json"])
     except (OSError, ValueError):
         return {}
-    return {k: results[k] for k in HEADLINE if isinstance(results.get(k), (int, float))}
+    out = {k: results[k] for k in HEADLINE if isinstance(results.get(k), (int, float))
+           and not isinstance(results.get(k), bool)}
+    units = results.get("units") if isinstance(results.get("units"), dict) else {}
+    if out:
+        out["units"] = {k: str(units.get(k, "")) for k in out}
+    return out
 
 
 def cmd_recover(args) -> int:

@@ -1,0 +1,147 @@
+"""``capillab catalog``: index run files into a catalogue (SQLite beside the runs, or
+PostgreSQL by URL) and query it by protocol, status, time, sample keys, settings and results
+with units (daq/catalog.py)."""
+from __future__ import annotations
+
+import sys
+
+from .errors import ConfigError
+from .output import print_json
+
+
+def _open(args, folder=None):
+    from .catalog import Catalog, resolve_url
+
+    return Catalog(resolve_url(args.db, folder))
+
+
+def cmd_index(args) -> int:
+    cat = _open(args, args.dirs[0])
+    try:
+        stats = cat.index(args.dirs, recursive=not args.no_recursive)
+    finally:
+        cat.close()
+    from .runfile_cli import printable
+
+    for line in stats["bad"]:
+        print(printable(f"capillab: not indexed: {line}"), file=sys.stderr)
+    print(f"{cat.shown_url}: {stats['indexed']} indexed, {stats['unchanged']} unchanged, "
+          f"{stats['removed']} gone, {len(stats['bad'])} unreadable")
+    return 0
+
+
+def _where(args) -> str:
+    parts = [args.where] if args.where else []
+    for key in ("protocol", "status", "operator"):
+        if getattr(args, key):
+            parts.append(f"{key} = {getattr(args, key)}")
+    if args.since:
+        parts.append(f"start_time >= {args.since}")
+    if args.until:
+        parts.append(f"start_time <= {args.until}")
+    for item in args.sample:
+        if "=" not in item:
+            raise ConfigError(f"--sample {item!r}: KEY=VALUE")
+        k, v = item.split("=", 1)
+        parts.append(f"sample.{k.strip()} = {v.strip()}")
+    return " and ".join(parts)
+
+
+def cmd_query(args) -> int:
+    from .catalog import parse_where
+    from .runfile_cli import printable, with_units
+
+    where = _where(args)
+    cat = _open(args)
+    try:
+        rows = cat.query(where, limit=args.limit)
+    finally:
+        cat.close()
+    if args.paths:
+        for r in rows:
+            if r["paths"]:
+                print(printable(r["paths"][0]))
+        return 0 if rows else 1
+    asked = [key for kind, key, _op, _v in parse_where(where) if kind == "result"]
+    if args.json:
+        print_json(rows)
+        return 0 if rows else 1
+    if args.csv:
+        import csv
+
+        units = {}
+        for r in rows:
+            units.update({k: u for k, u in (r["units"].get("results") or {}).items() if u})
+        keys = list(dict.fromkeys(k for r in rows for k in r["results"]))
+        cols = ["path", "uid", "protocol", "status", "start_time", "operator"]
+        w = csv.writer(sys.stdout)
+        w.writerow(cols + [f"{k} ({units[k]})" if units.get(k) else k for k in keys])
+        for r in rows:
+            w.writerow([(r["paths"] or [""])[0]] + [r[c] for c in cols[1:]]
+                       + [r["results"].get(k, "") for k in keys])
+        return 0 if rows else 1
+    for r in rows:
+        shown = asked or [k for k in ("pull_off_force_mean", "stiffness", "lateral_stiffness",
+                                      "tau_d", "slope", "equilibrium_height") if k in r["results"]][:2]
+        units = r["units"].get("results") or {}
+        values = ", ".join(with_units(r["results"][k], units.get(k, ""), k) for k in shown
+                           if k in r["results"])
+        path = (r["paths"] or ["(no file)"])[0]
+        print(printable(f"{path:<50} {r['protocol']:<16} {r['status']:<10} {r['start_time']:<30} {values}"))
+    print(f"{len(rows)} run(s)", file=sys.stderr)
+    return 0 if rows else 1
+
+
+def cmd_find(args) -> int:
+    from .runfile_cli import printable
+
+    cat = _open(args)
+    try:
+        paths = cat.paths_of(args.uid)
+    finally:
+        cat.close()
+    for p in paths:
+        print(printable(p))
+    if not paths:
+        print(f"capillab: no file of run {printable(args.uid)} in {cat.shown_url}", file=sys.stderr)
+    return 0 if paths else 1
+
+
+def add_parser(sub) -> None:
+    c = sub.add_parser("catalog", help="index run files into a catalogue and query it")
+    csub = c.add_subparsers(dest="catalog_command", parser_class=type(c))
+    dbhelp = ("the catalogue: a SQLite file or folder, or a URL (postgresql://USER@HOST:PORT/DB; "
+              "the password from PGPASSWORD or ~/.pgpass); default $CAPILLAB_CATALOG, else "
+              "capillab-catalog.sqlite beside the runs")
+    i = csub.add_parser("index", help="index (incrementally) the run files of folders")
+    i.add_argument("dirs", nargs="+", metavar="DIR")
+    i.add_argument("--db", help=dbhelp)
+    i.add_argument("--no-recursive", action="store_true", help="only the folders' own *.h5")
+    i.set_defaults(func=cmd_index)
+    q = csub.add_parser("query", help="the runs matching conditions (a table, CSV, JSON or paths)")
+    q.add_argument("--where", default="", help='e.g. "protocol = pull-off and sample.liquid = water '
+                                              'and pull_off_force_mean > 250 uN"')
+    q.add_argument("--protocol")
+    q.add_argument("--status")
+    q.add_argument("--operator")
+    q.add_argument("--since", help="start time >= (ISO 8601)")
+    q.add_argument("--until", help="start time <= (ISO 8601)")
+    q.add_argument("--sample", action="append", default=[], metavar="KEY=VALUE")
+    q.add_argument("--limit", type=int)
+    q.add_argument("--db", help=dbhelp)
+    fmt = q.add_mutually_exclusive_group()
+    fmt.add_argument("--csv", action="store_true")
+    fmt.add_argument("--json", action="store_true")
+    fmt.add_argument("--paths", action="store_true",
+                     help="one path per run, for capillab analyze/report/export $(...)")
+    q.set_defaults(func=cmd_query)
+    f = csub.add_parser("find", help="the files of a run, by its uid (moved or copied files)")
+    f.add_argument("uid")
+    f.add_argument("--db", help=dbhelp)
+    f.set_defaults(func=cmd_find)
+
+    def need_sub(args) -> int:
+        c.print_help()
+        return 2
+
+    c.set_defaults(func=need_sub)
