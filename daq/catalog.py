@@ -125,7 +125,10 @@ def _schema():
         Column("uid", String(36), nullable=False, index=True),
         Column("kind", String(8), nullable=False), Column("key", String(128), nullable=False),
         Column("num", Float), Column("text", String(256)), Column("units", String(64)),
-        Index("ix_values_num", "kind", "key", "num"), Index("ix_values_text", "kind", "key", "text"))
+        # covering indexes: a clause is one range scan that yields the uids
+        Index("ix_values_num", "kind", "key", "num", "uid"),
+        Index("ix_values_text", "kind", "key", "text", "uid"),
+        Index("ix_values_units", "kind", "key", "units"))
     return md, runs, files, values
 
 
@@ -268,7 +271,7 @@ class Catalog:
                 select(v.units).where(v.kind == kind, v.key == key).distinct())})
 
     def _condition(self, clause: tuple[str, str, str, str]):
-        from sqlalchemy import exists, select
+        from sqlalchemy import select
 
         kind, key, op, text = clause
         if kind == "run":
@@ -282,7 +285,8 @@ class Catalog:
                 return _compare(col, op, text.lower() in ("true", "1", "yes"))
             return _compare(col, op, text)
         v = self.values.c
-        base = [v.uid == self.runs.c.uid, v.kind == kind, v.key == key]
+        base = [v.kind == kind, v.key == key]     # uncorrelated: one index range scan
+        uid = self.runs.c.uid
         number = _try_number(text)
         units = self._units_of(kind, key)
         if number is None and re.match(r"^[+-]?(\d|\.\d)", text):
@@ -290,10 +294,10 @@ class Catalog:
             target = next((u for u in units if u), "")
             number = _number(text, target, f"{kind}.{key}")
         if number is not None:
-            return exists(select(v.id).where(*base, _compare(v.num, op, number)))
+            return uid.in_(select(v.uid).where(*base, _compare(v.num, op, number)))
         if op not in ("=", "!="):
             raise ConfigError(f"--where {kind}.{key} {op} {text!r}: only = and != compare text")
-        match = exists(select(v.id).where(*base, v.text == text))
+        match = uid.in_(select(v.uid).where(*base, v.text == text))
         return match if op == "=" else ~match
 
 
@@ -306,6 +310,11 @@ def _under(path: str, root: Path) -> bool:
 
 
 def _compare(col, op: str, value):
+    if isinstance(value, float) and op in ("=", "!="):
+        # numbers come back from unit conversion within rounding (20 uN -> 1.9999999999999998e-05)
+        tol = abs(value) * 1e-9
+        inside = col.between(value - tol, value + tol)
+        return inside if op == "=" else ~inside
     return {"=": col == value, "!=": col != value, "<": col < value, "<=": col <= value,
             ">": col > value, ">=": col >= value}[op]
 
