@@ -262,10 +262,52 @@ def acoustic_figures(run: Run, result: dict) -> dict:
 BY_PROTOCOL["acoustic-wire"] = acoustic_figures
 
 
-def figures_for(run: Run, result: dict | None) -> dict:
-    """Every figure of a run: its streams, then its protocol's own."""
+def _numbers(value) -> np.ndarray | None:
+    if isinstance(value, list) and len(value) > 0 and all(
+            (isinstance(x, (int, float)) and not isinstance(x, bool)) or x is None for x in value):
+        return np.array([np.nan if x is None else x for x in value], float)
+    return None
+
+
+def headline_figure(run: Run, result: dict, signal: str, axis: str):
+    """The protocol's headline relation from its results: measured points with error bars
+    from ``<signal>_std`` (and ``<axis>_std``), the model ``model_<signal>`` drawn as a curve
+    when the results hold it; None when the results lack the keys."""
+    y, x = _numbers(result.get(signal)), _numbers(result.get(axis))
+    if y is None or x is None or len(x) != len(y):
+        return None
+    units = result.get("units") or {}
+    ky, uy = scaled(str(units.get(signal, "")))
+    kx, ux = scaled(str(units.get(axis, "")))
+    ey, ex = _numbers(result.get(f"{signal}_std")), _numbers(result.get(f"{axis}_std"))
+    plt = _plt()
+    fig, ax = plt.subplots()
+    ax.errorbar(x * kx, y * ky, yerr=None if ey is None or len(ey) != len(y) else ey * ky,
+                xerr=None if ex is None or len(ex) != len(x) else ex * kx,
+                fmt="o", capsize=3, label="measured (+- 1 std)")
+    model = _numbers(result.get(f"model_{signal}"))
+    if model is not None and len(model) == len(x):
+        order = np.argsort(x)
+        ax.plot(x[order] * kx, model[order] * ky, "-", label="model")
+    elif isinstance(result.get(f"model_{signal}"), (int, float)):
+        ax.axhline(float(result[f"model_{signal}"]) * ky, ls="--", label="model")
+    ax.set_xlabel(f"{axis} ({ux})")
+    ax.set_ylabel(f"{signal} ({uy})")
+    ax.set_title(f"{run.protocol}: {signal} against {axis}", fontsize=9)
+    ax.legend(fontsize=7, loc="best")
+    return fig
+
+
+def figures_for(run: Run, result: dict | None, headline: tuple[str, str] | None = None) -> dict:
+    """Every figure of a run: its streams, then its protocol's own; a protocol with no figure
+    of its own gets its ``headline`` relation (signal, axis: results keys) drawn from the
+    results."""
     figs = {"streams": streams_figure(run)}
     maker = BY_PROTOCOL.get(run.protocol)
     if maker is not None and result:
         figs.update(maker(run, result))
+    elif result and headline and not any(k.startswith("streams:") for k in headline):
+        fig = headline_figure(run, result, *headline)
+        if fig is not None:
+            figs["headline"] = fig
     return figs

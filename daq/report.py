@@ -39,6 +39,28 @@ def _result_rows(result: dict) -> list[tuple]:
     return rows
 
 
+def _table_pages(title: str, rows: list[tuple], head: tuple, per_page: int = 34):
+    """The HTML report's tables as PDF pages (matplotlib tables, A4 portrait)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [tuple(str(c)[:90] for c in r) for r in rows] or [("(none)",) + ("",) * (len(head) - 1)]
+    for start in range(0, len(rows), per_page):
+        fig = plt.figure(figsize=(8.27, 11.69))
+        ax = fig.add_axes((0.05, 0.05, 0.9, 0.88))
+        ax.axis("off")
+        chunk = rows[start:start + per_page]
+        t = ax.table(cellText=chunk, colLabels=list(head), loc="upper left", cellLoc="left",
+                     colLoc="left")
+        t.auto_set_font_size(False)
+        t.set_fontsize(7)
+        t.auto_set_column_width(list(range(len(head))))
+        fig.suptitle(title + (f" ({start // per_page + 1})" if len(rows) > per_page else ""), fontsize=10)
+        yield fig
+
+
 def write_report(path: str | Path, out_dir: str | Path, fmt: str = "html") -> Path:
     from capillab import protocols
     from capillab.analysis.figures import figures_for
@@ -55,14 +77,32 @@ def write_report(path: str | Path, out_dir: str | Path, fmt: str = "html") -> Pa
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     stem = Path(path).stem
-    figs = figures_for(run, result)
+    try:
+        headline = getattr(protocols.load(run.protocol), "NEXUS_PLOT", None)
+    except KeyError:
+        headline = None
+    figs = figures_for(run, result, headline)
     if fmt == "pdf":
         from matplotlib.backends.backend_pdf import PdfPages
 
         target = out / f"{stem}.pdf"
+        settings = run.meta("settings", {}) or {}
+        sample = run.meta("sample", {}) or {}
         with PdfPages(target) as pdf:
             for fig in figs.values():
                 pdf.savefig(fig)
+            for title, rows, head in (
+                    ("Run", [(k, str(run.attrs.get(k, ""))) for k in (
+                        "uid", "status", "reason", "start_time", "end_time", "operator",
+                        "capillab_version")], ("", "")),
+                    ("Results", _result_rows(result), ("quantity", "value")),
+                    ("Settings", sorted((k, str(v)) for k, v in settings.items()), ("setting", "value")),
+                    ("Sample", sorted((k, str(v)) for k, v in sample.items()), ("key", "value"))):
+                for fig in _table_pages(f"{run.protocol} run {stem}: {title}", rows, head):
+                    pdf.savefig(fig)
+        import matplotlib.pyplot as plt
+
+        plt.close("all")
         return target
     if fmt != "html":
         raise ConfigError(f"--format: html or pdf, got {fmt!r}")
