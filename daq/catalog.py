@@ -122,13 +122,14 @@ def _schema():
     values = Table(
         "run_values", md,
         Column("id", Integer, primary_key=True, autoincrement=True),
-        Column("uid", String(36), nullable=False, index=True),
+        Column("uid", String(36), nullable=False),
         Column("kind", String(8), nullable=False), Column("key", String(128), nullable=False),
         Column("num", Float), Column("text", String(256)), Column("units", String(64)),
         # covering indexes: a clause is one range scan that yields the uids
         Index("ix_values_num", "kind", "key", "num", "uid"),
         Index("ix_values_text", "kind", "key", "text", "uid"),
-        Index("ix_values_units", "kind", "key", "units"))
+        Index("ix_values_units", "kind", "key", "units"),
+        Index("ix_values_uid", "uid", "kind", "key", "num", "text"))
     return md, runs, files, values
 
 
@@ -271,7 +272,7 @@ class Catalog:
                 select(v.units).where(v.kind == kind, v.key == key).distinct())})
 
     def _condition(self, clause: tuple[str, str, str, str]):
-        from sqlalchemy import select
+        from sqlalchemy import exists, select
 
         kind, key, op, text = clause
         if kind == "run":
@@ -285,8 +286,7 @@ class Catalog:
                 return _compare(col, op, text.lower() in ("true", "1", "yes"))
             return _compare(col, op, text)
         v = self.values.c
-        base = [v.kind == kind, v.key == key]     # uncorrelated: one index range scan
-        uid = self.runs.c.uid
+        base = [v.uid == self.runs.c.uid, v.kind == kind, v.key == key]
         number = _try_number(text)
         units = self._units_of(kind, key)
         if number is None and re.match(r"^[+-]?(\d|\.\d)", text):
@@ -294,10 +294,10 @@ class Catalog:
             target = next((u for u in units if u), "")
             number = _number(text, target, f"{kind}.{key}")
         if number is not None:
-            return uid.in_(select(v.uid).where(*base, _compare(v.num, op, number)))
+            return exists(select(v.id).where(*base, _compare(v.num, op, number)))
         if op not in ("=", "!="):
             raise ConfigError(f"--where {kind}.{key} {op} {text!r}: only = and != compare text")
-        match = uid.in_(select(v.uid).where(*base, v.text == text))
+        match = exists(select(v.id).where(*base, v.text == text))
         return match if op == "=" else ~match
 
 

@@ -33,8 +33,8 @@ def cmd_index(args) -> int:
 def _where(args) -> str:
     parts = [args.where] if args.where else []
     for key in ("protocol", "status", "operator"):
-        if getattr(args, key):
-            parts.append(f"{key} = {getattr(args, key)}")
+        if vars(args)[key]:
+            parts.append(f"{key} = {vars(args)[key]}")
     if args.since:
         parts.append(f"start_time >= {args.since}")
     if args.until:

@@ -76,8 +76,8 @@ def _plot_spec(protocol: str):
     try:
         from capillab import protocols
 
-        return getattr(protocols.load(protocol), "NEXUS_PLOT", None)
-    except (KeyError, ImportError, AttributeError):
+        return protocols.load(protocol).NEXUS_PLOT
+    except (KeyError, ImportError):
         return None
 
 

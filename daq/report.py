@@ -78,7 +78,7 @@ def write_report(path: str | Path, out_dir: str | Path, fmt: str = "html") -> Pa
     out.mkdir(parents=True, exist_ok=True)
     stem = Path(path).stem
     try:
-        headline = getattr(protocols.load(run.protocol), "NEXUS_PLOT", None)
+        headline = protocols.load(run.protocol).NEXUS_PLOT
     except KeyError:
         headline = None
     figs = figures_for(run, result, headline)

@@ -191,7 +191,7 @@ def many():
 
 def _timed(cat, where, limit=None):
     best, rows = float("inf"), None
-    for _ in range(3):
+    for _ in range(5):                    # the best of five: the machine is shared
         t = time.perf_counter()
         rows = cat.query(where, limit=limit)
         best = min(best, time.perf_counter() - t)
