@@ -14,10 +14,7 @@ def format_value(value, units: str = "", std: float | None = None, digits: int =
         return "-"
     x = float(value)
     if units not in PREFIXABLE or x == 0:
-        text = f"{x:.{digits}g}"
-        if std is not None and math.isfinite(std):
-            text += f" +- {std:.2g}"
-        return f"{text} {units}".rstrip()
+        return _join(x, std, units, digits)
     if units == "kg":                        # grams read better
         x, units, std = x * 1e3, "g", (None if std is None else std * 1e3)
     if units == "m^3":
@@ -33,7 +30,15 @@ def format_value(value, units: str = "", std: float | None = None, digits: int =
 
 
 def _join(x, std, unit, digits) -> str:
-    if std is None or not math.isfinite(std) or std == 0:
-        return f"{x:.{digits}g} {unit}"
-    decimals = max(0, -int(math.floor(math.log10(abs(std)))) + 1) if std > 0 else 0
-    return f"{x:.{decimals}f} +- {std:.{decimals}f} {unit}"
+    """``value +- std unit``: the std to two significant digits, the value to the same decimal
+    (``0.046580 +- 0.000017 N s/m``); far from 1, a shared power of ten
+    (``(6.08 +- 0.12)e-13 N/m``)."""
+    if std is None or not math.isfinite(std) or std <= 0:
+        return f"{x:.{digits}g} {unit}".rstrip()
+    exp = int(math.floor(math.log10(abs(x)))) if x != 0 else int(math.floor(math.log10(std)))
+    if -3 <= exp < 6:
+        decimals = max(0, -int(math.floor(math.log10(std))) + 1)
+        return f"{x:.{decimals}f} +- {std:.{decimals}f} {unit}".rstrip()
+    xs, ss = x / 10.0 ** exp, std / 10.0 ** exp
+    decimals = max(0, -int(math.floor(math.log10(ss))) + 1)
+    return f"({xs:.{decimals}f} +- {ss:.{decimals}f})e{exp} {unit}".rstrip()

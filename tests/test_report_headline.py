@@ -30,3 +30,12 @@ def test_afm_report_has_force_against_humidity_and_pdf_tables(tmp_path):
     pdf = write_report(path, tmp_path / "rep", "pdf").read_bytes()
     pages = len(re.findall(rb"/Type\s*/Page\b", pdf))
     assert pages >= 2 + 4                 # streams and headline figures, then four tables
+
+
+def test_values_print_with_the_std_to_two_digits_and_the_value_to_the_same_decimal():
+    from capillab.daq.quantity_text import format_value
+
+    assert format_value(0.04658, "N s/m", 1.7e-5) == "0.046580 +- 0.000017 N s/m"
+    assert format_value(2.935e-4, "N", 9.19e-7) == "293.50 +- 0.92 uN"
+    assert format_value(6.08e-13, "N/m", 1.2e-14) == "(6.08 +- 0.12)e-13 N/m"
+    assert format_value(12345.6, "Hz", 23.0) == "12.346 +- 0.023 kHz"
