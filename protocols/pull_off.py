@@ -35,6 +35,7 @@ def _reads_a_beam(cls: type) -> bool:
 
 class PullOff(Protocol):
     NAME = "pull-off"
+    NEXUS_PLOT = ("streams:force", "streams:stage_position")   # NeXus default plot (daq/nexus.py): signal, axis
     BENCH = "pull-off"
     STREAMS = {"force": "N", "deflection": "m", "stage_position": "m"}
     ROLES = {"force": (ForceSensor,), "stage": (Positioner,)}

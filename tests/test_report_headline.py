@@ -1,0 +1,41 @@
+"""Reports (issue 28): a protocol with no figure of its own gets its headline relation (its
+NEXUS_PLOT) with error bars and the model curve; the PDF carries the HTML's tables."""
+import re
+
+import h5py
+import numpy as np
+
+from capillab.daq.recorder import RunRecorder, write_results
+from capillab.daq.report import write_report
+
+RESULTS = {"humidity": [0.5, 0.67, 0.84], "pull_off_force": [1.81e-7, 1.87e-7, 1.9e-7],
+           "pull_off_force_std": [2e-9, 2e-9, 3e-9], "model_pull_off_force": [1.76e-7, 1.81e-7, 1.84e-7],
+           "slope": 2.4e-8, "slope_std": 2e-9, "status": "completed",
+           "units": {"humidity": "1", "pull_off_force": "N", "pull_off_force_std": "N",
+                     "model_pull_off_force": "N", "slope": "N per unit RH"}}
+
+
+def test_afm_report_has_force_against_humidity_and_pdf_tables(tmp_path):
+    path = tmp_path / "afm.h5"
+    rec = RunRecorder(path, "afm-pull-off", {"sample": {"liquid": "water"}}, {"deflection": "m"})
+    rec.record_block("deflection", np.arange(10.0), np.zeros(10))
+    rec.close("completed")
+    with h5py.File(path, "r+") as f:
+        write_results(f, RESULTS)
+    page = write_report(path, tmp_path / "rep").read_text()
+    assert "alt='headline'" in page
+    assert (tmp_path / "rep" / "afm.headline.svg").exists()
+    svg = (tmp_path / "rep" / "afm.headline.svg").read_text()
+    assert "pull_off_force" in svg and "humidity" in svg
+    pdf = write_report(path, tmp_path / "rep", "pdf").read_bytes()
+    pages = len(re.findall(rb"/Type\s*/Page\b", pdf))
+    assert pages >= 2 + 4                 # streams and headline figures, then four tables
+
+
+def test_values_print_with_the_std_to_two_digits_and_the_value_to_the_same_decimal():
+    from capillab.daq.quantity_text import format_value
+
+    assert format_value(0.04658, "N s/m", 1.7e-5) == "0.046580 +- 0.000017 N s/m"
+    assert format_value(2.935e-4, "N", 9.19e-7) == "293.50 +- 0.92 uN"
+    assert format_value(6.08e-13, "N/m", 1.2e-14) == "(6.08 +- 0.12)e-13 N/m"
+    assert format_value(12345.6, "Hz", 23.0) == "12.346 +- 0.023 kHz"
