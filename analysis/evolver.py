@@ -1,0 +1,634 @@
+"""Surface Evolver in the loop: liquid bridges that are not axisymmetric (Lambert 2010, sec.
+4.2.2, 4.3.5; issue 30).
+
+A bridge of fixed volume spans a lower solid at z = 0 and an upper solid whose centre sits at
+(shift, 0, gap), tilted by ``tilt`` about the y axis. Each solid is either
+
+- a pad (``Pad("circle", radius)`` or ``Pad("square", side)``) on which the contact line is
+  pinned to the pad's rim (the contact line is a curve on two constraints: the pad's plane and
+  a sphere about the pad's centre for a circle, the side planes for a square), or
+- a plane with a contact angle (``Plane(theta)``): the contact line slides on the plane, and the
+  wetted area's energy -gamma cos(theta) A_SL enters through a line integral over the contact
+  line (Stokes, eqs. 4.12-4.17).
+
+Only the liquid-vapour interface is meshed; the volume the pads close is added by a content
+line integral on the upper plane (divergence theorem, eqs. 4.18-4.19), so the body volume is
+exact for the discrete contact line. Gravity (optional, along -z) adds its energy the same way.
+
+The program (K. Brakke's Surface Evolver 2.70, Debian package ``evolver-nox``) runs as a
+subprocess on a datafile written here, in units of a length ``L`` (the pad radius, half the
+square's side, or V^(1/3)) and surface tension 1, with a script that, at each refinement level,
+evolves (gradient steps, then Hessian steps until the energy changes by less than a tolerance),
+prints energy, pressure and volume, dumps the mesh, and optionally moves a parameter (the shift
+or the gap) by +-delta to take the energy's central difference. Forces on the upper solid come
+two ways, which the seed says are equal (sec. 4.2.1, [96]):
+
+- virtual work by finite differences of the minimum energy in the displacement
+  (``F = -dE/ds``, eq. 4.58's definition; ``F_z = -dE/dh``);
+- the pressure and tension terms (eq. 4.27, 4.32 in three dimensions): the discrete
+  derivative, for a rigid translation of the upper solid, of gamma A - p V (+ gravity)
+  on the evolved mesh; the tension and Laplace parts are reported separately.
+
+Each result carries a discretisation uncertainty from the refinement levels (every refinement
+halves the edges): with three levels or more, Richardson extrapolation with the observed order
+(clamped to 1-4; 2 if it cannot be seen), the uncertainty being the size of the correction;
+with two levels, the difference of the last two over 3 (order 2).
+
+Results may be cached on disk (``cache_dir``), keyed by the datafile, the script and the
+program's version, so a report or a campaign does not pay twice.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import shutil
+import subprocess
+import tempfile
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .errors import ModelError, SolverFailed
+
+__all__ = ["Pad", "Plane", "Bridge", "Schedule", "Estimate", "EvolverResult", "EvolverMissing",
+           "find_evolver", "evolve", "lateral_sweep", "datafile", "default_cache_dir"]
+
+DEBIAN_PACKAGE = "evolver-nox"
+_CANDIDATES = ("evolver", "evolver-nox-d", "evolver-nox", "evolver-ogl-d")
+
+
+class EvolverMissing(ModelError):
+    """The Surface Evolver program is not installed (kind "solver": the inputs are fine)."""
+
+    kind = "solver"
+
+
+# --- geometry ---------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Pad:
+    """A pad the contact line is pinned to: ``shape`` "circle" (size = radius) or "square"
+    (size = side)."""
+
+    shape: str
+    size: float
+
+    def __post_init__(self):
+        if self.shape not in ("circle", "square"):
+            raise ModelError(f"pad shape must be circle or square, got {self.shape!r}")
+        if not (math.isfinite(self.size) and self.size > 0):
+            raise ModelError(f"pad size must be positive, got {self.size!r}")
+
+    @property
+    def area(self) -> float:
+        return math.pi * self.size ** 2 if self.shape == "circle" else self.size ** 2
+
+    @property
+    def scale(self) -> float:
+        return self.size if self.shape == "circle" else self.size / 2
+
+
+@dataclass(frozen=True)
+class Plane:
+    """An unbounded plane with a contact angle (radians): the contact line slides on it."""
+
+    contact_angle: float
+
+    def __post_init__(self):
+        if not (0 < self.contact_angle < math.pi):
+            raise ModelError(f"contact angle must lie strictly between 0 and 180 deg, "
+                             f"got {math.degrees(self.contact_angle):g} deg")
+
+
+@dataclass(frozen=True)
+class Bridge:
+    """A bridge of ``volume`` between ``lower`` (at z = 0, centred on the z axis) and ``upper``
+    (centre at (shift, 0, gap), tilted by ``tilt`` rad about y). SI units; gravity along -z when
+    ``density`` > 0."""
+
+    lower: Pad | Plane
+    upper: Pad | Plane
+    gap: float
+    volume: float
+    surface_tension: float
+    shift: float = 0.0
+    tilt: float = 0.0
+    density: float = 0.0
+    gravity: float = 9.81
+
+    def __post_init__(self):
+        for name in ("gap", "volume", "surface_tension"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ModelError(f"{name.replace('_', ' ')} must be positive, got {v!r}")
+        for name in ("shift", "tilt", "density", "gravity"):
+            if not math.isfinite(getattr(self, name)):
+                raise ModelError(f"{name} must be finite")
+        if abs(self.tilt) >= math.radians(60):
+            raise ModelError(f"tilt must lie within +-60 deg, got {math.degrees(self.tilt):g} deg")
+        if self.density < 0:
+            raise ModelError("density must not be negative")
+
+    @property
+    def length_scale(self) -> float:
+        for s in (self.upper, self.lower):
+            if isinstance(s, Pad):
+                return s.scale
+        return self.volume ** (1 / 3)
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """The refinement schedule: ``segments`` edges around the initial contact line (a square:
+    per side x 4), ``levels`` evolutions (the first on the initial mesh, each next after one
+    refinement), ``delta`` the finite-difference step in units of L, ``tolerance`` the relative
+    energy change that ends the Hessian steps. The defaults are small (a second or so)."""
+
+    segments: int = 8
+    levels: int = 3
+    gradient_steps: int = 40
+    hessian_steps: int = 8
+    tolerance: float = 1e-11
+    delta: float = 0.02
+    timeout: float = 120.0
+
+    def __post_init__(self):
+        if self.segments < 4 or self.levels < 1 or self.levels > 6:
+            raise ModelError("schedule: need segments >= 4 and 1 <= levels <= 6")
+
+
+# --- results ----------------------------------------------------------------------------------
+
+@dataclass
+class Estimate:
+    """A quantity from several refinement levels: ``value`` (Richardson-extrapolated when
+    possible), ``uncertainty`` (the discretisation error estimate, one standard uncertainty
+    in spirit; the extrapolation's correction), ``levels`` (the value at each level)."""
+
+    value: float
+    uncertainty: float
+    levels: list[float]
+    order: float | None = None
+
+    @classmethod
+    def from_levels(cls, values) -> Estimate:
+        q = [float(v) for v in values]
+        if not q:
+            return cls(math.nan, math.nan, [])
+        if len(q) == 1 or not all(math.isfinite(v) for v in q[-2:]):
+            return cls(q[-1], math.nan, q)
+        d2 = q[-1] - q[-2]
+        order = 2.0
+        if len(q) >= 3 and math.isfinite(q[-3]):
+            d1 = q[-2] - q[-3]
+            if d1 != 0 and d2 != 0 and d1 * d2 > 0:
+                order = min(4.0, max(1.0, math.log2(abs(d1 / d2))))
+        corr = d2 / (2 ** order - 1)
+        floor = 1e-12 * abs(q[-1])
+        return cls(q[-1] + corr, max(abs(corr), floor), q, order)
+
+    def scaled(self, factor: float) -> Estimate:
+        return Estimate(self.value * factor, abs(self.uncertainty * factor),
+                        [v * factor for v in self.levels], self.order)
+
+
+@dataclass
+class EvolverResult:
+    """SI results for the upper solid (axial forces along +z: negative pulls it down, i.e.
+    attractive; lateral forces along +x, opposing a positive shift when negative)."""
+
+    energy: Estimate                  # J (surface + wetting + gravity, up to a constant)
+    pressure: Estimate                # Pa (Laplace pressure; with gravity, at z = 0)
+    force_x: Estimate                 # N, pressure + tension, lateral
+    force_z: Estimate                 # N, pressure + tension, axial
+    tension_force_z: Estimate         # N
+    laplace_force_z: Estimate         # N
+    tension_force_x: Estimate         # N
+    volume: float                     # m^3 held by the mesh at the finest level
+    facets: int
+    fd: dict = field(default_factory=dict)   # name -> {"force": Estimate, "stiffness": Estimate}
+    converged: bool = True
+    seconds: float = 0.0
+    cached: bool = False
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> EvolverResult:
+        est = {k: Estimate(**v) for k, v in d.items() if isinstance(v, dict) and "levels" in v}
+        fd = {k: {q: Estimate(**e) for q, e in v.items()} for k, v in d.get("fd", {}).items()}
+        rest = {k: v for k, v in d.items() if k not in est and k != "fd"}
+        return cls(**est, **rest, fd=fd)
+
+
+# --- the program ------------------------------------------------------------------------------
+
+def find_evolver(program: str | None = None) -> str:
+    """The Surface Evolver executable: ``program``, $CAPILLAB_EVOLVER, or the first of
+    evolver, evolver-nox-d, ... on PATH; EvolverMissing names the Debian package."""
+    for name in ([program] if program else []) + [os.environ.get("CAPILLAB_EVOLVER") or ""] + list(_CANDIDATES):
+        if not name:
+            continue
+        path = shutil.which(name)
+        if path:
+            return path
+        if program:
+            break
+    raise EvolverMissing(f"Surface Evolver not found ({program or 'evolver'}): install the "
+                         f"Debian package {DEBIAN_PACKAGE} (apt-get install {DEBIAN_PACKAGE}) "
+                         f"or set CAPILLAB_EVOLVER")
+
+
+def evolver_version(path: str) -> str:
+    try:
+        out = subprocess.run([path, "-V"], capture_output=True, text=True, timeout=10,
+                             stdin=subprocess.DEVNULL)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise EvolverMissing(f"Surface Evolver at {path} does not run: {exc}") from None
+    for line in out.stdout.splitlines():
+        if "Surface Evolver" in line:
+            return line.strip()
+    return "unknown"
+
+
+def default_cache_dir() -> str:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "capillab", "evolver")
+
+
+# --- the datafile -----------------------------------------------------------------------------
+
+def _f(x: float) -> str:
+    return repr(float(x))
+
+
+def _pad_local(solid, p: np.ndarray) -> np.ndarray:
+    """A pad's rim in its own plane at boundary parameters p (n, 2)."""
+    if solid.shape == "circle":
+        return np.c_[solid.size * np.cos(p), solid.size * np.sin(p)]
+    a = solid.size / 2
+    tri = lambda q: np.clip(4 / np.pi * np.arcsin(np.clip(q, -1, 1)), -1, 1)  # noqa: E731
+    return np.c_[a * tri(np.cos(p)), a * tri(np.sin(p))]
+
+
+def _pad_expr(solid, L: float) -> tuple[str, str]:
+    """Evolver expressions (u, v) of a pad's rim in its plane, in units of L, parameter p1
+    (a square: the perimeter as a clipped triangle wave, corners at p1 = pi/4 + k pi/2)."""
+    if solid.shape == "circle":
+        R = _f(solid.size / L)
+        return f"{R}*cos(p1)", f"{R}*sin(p1)"
+    a = _f(solid.size / 2 / L)
+    clip = "maximum(-1, minimum(1, 4/pi*asin({})))"
+    return f"{a}*{clip.format('cos(p1)')}", f"{a}*{clip.format('sin(p1)')}"
+
+
+def datafile(bridge: Bridge, schedule: Schedule = Schedule(),
+             fd: tuple[str, ...] = ()) -> tuple[str, str, float]:
+    """The Evolver datafile, the command script and the length unit L.
+
+    A pad's rim is a parametric boundary (1 lower, 2 upper) whose vertices are fixed at their
+    parameter (a pinned contact line; they follow the shift, gap and tilt parameters); a plane
+    with a contact angle is a constraint (1 lower, 10 upper) on which the contact line slides.
+    The upper solid's plane carries the content integral int z dx dy of the wetted region and,
+    with gravity, its energy integral bond int z^2/2 dx dy (line integrals, Green's theorem)."""
+    L = bridge.length_scale
+    h = bridge.gap / L
+    s = bridge.shift / L
+    V = bridge.volume / L ** 3
+    G = bridge.density * bridge.gravity * L * L / bridge.surface_tension   # Bond number
+    n = schedule.segments
+    lower, upper = bridge.lower, bridge.upper
+    if any(isinstance(x, Pad) and x.shape == "square" for x in (lower, upper)) and n % 4:
+        raise ModelError("square pads need a multiple of 4 segments")
+    lines = ["// capillab.analysis.evolver: a liquid bridge (Lambert 2010, sec. 4.2.2)",
+             f"PARAMETER gap = {_f(h)}", f"PARAMETER shift = {_f(s)}",
+             f"PARAMETER tilt = {_f(bridge.tilt)}", f"PARAMETER bond = {_f(G)}",
+             "constraint_tolerance 1e-12"]
+    if G > 0:
+        lines.append(f"gravity_constant {_f(G)}")
+    lines.append("")
+    za = "(gap - tan(tilt)*shift)"           # the upper plane: z = za + tan(tilt) x
+    content = f"{za}*x + tan(tilt)*x^2/2"    # W with dW/dx = z
+    grav = f"bond*({za}^2*x + {za}*tan(tilt)*x^2 + tan(tilt)^2*x^3/3)/2"
+    if isinstance(lower, Pad):
+        u, v = _pad_expr(lower, L)
+        lines += ["boundary 1 parameters 1", f"x1: {u}", f"x2: {v}", "x3: 0", ""]
+    else:
+        c = math.cos(lower.contact_angle)
+        lines += ["constraint 1", "formula: z = 0", "energy:", "e1: 0", f"e2: {_f(-c)}*x",
+                  "e3: 0", ""]
+    if isinstance(upper, Pad):
+        u, v = _pad_expr(upper, L)
+        lines += ["boundary 2 parameters 1", f"x1: shift + cos(tilt)*{u}", f"x2: {v}",
+                  f"x3: gap + sin(tilt)*{u}",
+                  "content:", "c1: 0", f"c2: {content}", "c3: 0"]
+        if G > 0:
+            lines += ["energy:", "e1: 0", f"e2: {grav}", "e3: 0"]
+        lines.append("")
+    else:
+        e2 = [f"{_f(math.cos(upper.contact_angle))}*x/cos(tilt)"]
+        if G > 0:
+            e2.append(f"-{grav}")
+        lines += ["constraint 10", "formula: -sin(tilt)*(x - shift) + cos(tilt)*(z - gap) = 0",
+                  "energy:", "e1: 0", f"e2: {' + '.join(e2)}", "e3: 0",
+                  "content:", "c1: 0", f"c2: -({content})", "c3: 0", ""]
+
+    # initial mesh: rings from the lower contact line to the upper one (a ruled surface)
+    p = -math.pi / 4 + 2 * math.pi * np.arange(n) / n
+    pads = [x for x in (lower, upper) if isinstance(x, Pad)]
+    r0 = math.sqrt(V / (math.pi * h))
+    ring = {}
+    for which, solid in (("lower", lower), ("upper", upper)):
+        model = solid if isinstance(solid, Pad) else (pads[0] if pads else None)
+        ring[which] = (_pad_local(model, p) * (1 / L) if model is not None
+                       else np.c_[r0 * np.cos(p), r0 * np.sin(p)])
+    ct, st = math.cos(bridge.tilt), math.sin(bridge.tilt)
+    up, low = ring["upper"], ring["lower"]
+    up3 = np.c_[s + up[:, 0] * ct, up[:, 1], h + up[:, 0] * st]
+    low3 = np.c_[low, np.zeros(n)]
+    perim = float(np.sum(np.hypot(*(np.roll(low, -1, 0) - low).T)))
+    m = max(2, int(round(h / (perim / n))))
+
+    def on(j):
+        if j == 0:
+            return " boundary 1 fixed" if isinstance(lower, Pad) else " constraint 1"
+        if j == m:
+            return " boundary 2 fixed" if isinstance(upper, Pad) else " constraint 10"
+        return ""
+
+    vid = {}
+    lines.append("vertices")
+    k = 1
+    for j in range(m + 1):
+        t = j / m
+        pad_ring = (j == 0 and isinstance(lower, Pad)) or (j == m and isinstance(upper, Pad))
+        for i in range(n):
+            if pad_ring:
+                lines.append(f"{k} {_f(p[i])}{on(j)}")
+            else:
+                q = (1 - t) * low3[i] + t * up3[i]
+                lines.append(f"{k} {_f(q[0])} {_f(q[1])} {_f(q[2])}{on(j)}")
+            vid[j, i] = k
+            k += 1
+    lines += ["", "edges"]
+    eid = {}
+    k = 1
+
+    def add_edge(a, b, tail=""):
+        nonlocal k
+        lines.append(f"{k} {a} {b}{tail}")
+        eid[a, b] = k
+        k += 1
+
+    for j in (0, m):
+        for i in range(n):
+            add_edge(vid[j, i], vid[j, (i + 1) % n], on(j))
+    for j in range(1, m):
+        for i in range(n):
+            add_edge(vid[j, i], vid[j, (i + 1) % n])
+    for j in range(m):
+        for i in range(n):
+            add_edge(vid[j, i], vid[j + 1, i])
+            add_edge(vid[j, i], vid[j + 1, (i + 1) % n])
+
+    def e(a, b):
+        return str(eid[a, b]) if (a, b) in eid else f"-{eid[b, a]}"
+
+    lines += ["", "faces"]
+    k = 1
+    for j in range(m):
+        for i in range(n):
+            a, b = vid[j, i], vid[j, (i + 1) % n]
+            c, d = vid[j + 1, (i + 1) % n], vid[j + 1, i]
+            lines.append(f"{k} {e(a, b)} {e(b, c)} {e(c, a)}")
+            lines.append(f"{k + 1} {e(a, c)} {e(c, d)} {e(d, a)}")
+            k += 2
+    dens = f" density {_f(1.0)}" if G > 0 else ""
+    lines += ["", "bodies", f"1 {' '.join(str(f) for f in range(1, k))} volume {_f(V)}{dens}", ""]
+    return "\n".join(lines) + "\n", _script(schedule, fd, isinstance(upper, Pad)), L
+
+
+def _script(sc: Schedule, fd: tuple[str, ...], upper_pad: bool) -> str:
+    """Evolver commands: per level, converge, report, dump the mesh, finite differences."""
+    out = [
+        "quiet on;", "conj_grad on;", "hessian_normal on;", "lev := 0;", "conv_ok := 0;",
+        # Newton steps on the normal motions only: the tangential ones are nearly singular
+        # and, once free, let the mesh creep (the vertices slide, the discrete area falls)
+        f"cl_polish := {{ local olde; local it; it := 0; olde := 1e300;",
+        f"  while (abs(olde - total_energy) > {sc.tolerance!r}*abs(total_energy) and it < {sc.hessian_steps}) do",
+        "  { olde := total_energy; hessian_seek; it := it + 1 };",
+        f"  conv_ok := (abs(olde - total_energy) <= {10 * sc.tolerance!r}*abs(total_energy)) }}",
+        f"cl_converge := {{ g {sc.gradient_steps}; cl_polish }}",
+        "cl_mesh := { foreach vertex vv do printf \"V %d %.17g %.17g %.17g\\n\", vv.id, vv.x, vv.y, vv.z;",
+        "  foreach vertex vv where " + ("on_boundary 2" if upper_pad else "on_constraint 10")
+        + " do printf \"T %d\\n\", vv.id;",
+        "  foreach facet ff do { printf \"F\"; foreach ff.vertex vv do printf \" %d\", vv.id; printf \"\\n\" } }",
+        "cl_report := { printf \"L %d %.17g %.17g %.17g %d %d\\n\", lev, total_energy, body[1].pressure,"
+        " body[1].volume, facet_count, conv_ok }",
+    ]
+    # a perturbation carries the whole mesh along (a shear for the shift, a stretch for the
+    # gap), so that the first row of facets is not torn when the rim moves
+    move = {"shift": ("x", "x + ({d})*z/gap"), "gap": ("z", "z*(gap + ({d}))/gap")}
+    for name in fd:
+        coord, expr = move[name]
+        step = [f"set vertex {coord} {expr.format(d=d)} where not fixed; {name} := {name} + ({d}); "
+                "recalc; cl_polish;" for d in (repr(sc.delta), repr(-2 * sc.delta), repr(sc.delta))]
+        out += [
+            f"fd_{name} := {{ local ep; local em;",
+            f"  {step[0]} ep := total_energy;",
+            f"  {step[1]} em := total_energy;",
+            f"  {step[2]}",
+            f"  printf \"D {name} %d %.17g %.17g %.17g %.17g\\n\", lev, ep, em, total_energy, {sc.delta!r} }}",
+        ]
+    per_level = "cl_converge; cl_report; cl_mesh; " + " ".join(f"fd_{n};" for n in fd)
+    out += ["lev := 0;", per_level]
+    for lvl in range(1, sc.levels):
+        out += [f"lev := {lvl}; r; u; V; V; u;", per_level]
+    out += ["printf \"END\\n\";", "quit;"]
+    return "\n".join(out)
+
+
+# --- running and reading ----------------------------------------------------------------------
+
+def _run(text: str, script: str, timeout: float, program: str | None) -> str:
+    path = find_evolver(program)
+    with tempfile.TemporaryDirectory(prefix="capillab-evolver-") as tmp:
+        fe = os.path.join(tmp, "bridge.fe")
+        cmd = os.path.join(tmp, "bridge.cmd")
+        with open(fe, "w") as fh:
+            fh.write(text)
+        with open(cmd, "w") as fh:
+            fh.write(script)
+        try:
+            proc = subprocess.run([path, "-x", "-f", cmd, fe], capture_output=True, text=True,
+                                  timeout=timeout, stdin=subprocess.DEVNULL, cwd=tmp)
+        except subprocess.TimeoutExpired:
+            raise SolverFailed(f"Surface Evolver did not finish within {timeout:g} s "
+                               f"(use a smaller schedule or a longer timeout)") from None
+    if "END" not in proc.stdout.split():
+        tail = " | ".join((proc.stdout + proc.stderr).strip().splitlines()[-4:])
+        raise SolverFailed(f"Surface Evolver stopped early (exit {proc.returncode}): {tail}")
+    return proc.stdout
+
+
+def _parse(stdout: str):
+    levels, meshes, fds = [], [], {}
+    cur = None
+    for line in stdout.splitlines():
+        p = line.split()
+        if not p:
+            continue
+        if p[0] == "L" and len(p) == 7:
+            levels.append((int(p[1]), float(p[2]), float(p[3]), float(p[4]), int(p[5]), int(p[6])))
+            cur = {"V": {}, "T": set(), "F": []}
+            meshes.append(cur)
+        elif p[0] == "V" and cur is not None and len(p) == 5:
+            cur["V"][int(p[1])] = (float(p[2]), float(p[3]), float(p[4]))
+        elif p[0] == "T" and cur is not None and len(p) == 2:
+            cur["T"].add(int(p[1]))
+        elif p[0] == "F" and cur is not None and len(p) >= 4:
+            cur["F"].append([int(x) for x in p[1:]])
+        elif p[0] == "D" and len(p) == 7:
+            fds.setdefault(p[1], []).append((int(p[2]), float(p[3]), float(p[4]), float(p[5]),
+                                             float(p[6])))
+    if not levels:
+        raise SolverFailed("Surface Evolver printed no results")
+    return levels, meshes, fds
+
+
+def mesh_forces(mesh: dict, pressure: float, bond: float, centre, normal) -> dict:
+    """Virtual work on the evolved mesh (units L, gamma = 1) for a rigid translation of the upper
+    solid: tension = -d(area)/dX over the upper contact line's vertices, Laplace = p dV/dX -
+    bond dZ/dX, V and Z = int z dV of the polyhedron closed by fans on both contact lines."""
+    ids = sorted(mesh["V"])
+    index = {v: i for i, v in enumerate(ids)}
+    X = np.array([mesh["V"][v] for v in ids])
+    F = np.array([[index[v] for v in f] for f in mesh["F"] if len(f) == 3])
+    top = np.zeros(len(ids), bool)
+    top[[index[v] for v in mesh["T"]]] = True
+    a, b, c = X[F[:, 0]], X[F[:, 1]], X[F[:, 2]]
+    nvec = np.cross(b - a, c - a)
+    nn = nvec / np.linalg.norm(nvec, axis=1)[:, None]
+    grad_area = np.zeros_like(X)
+    for k, (p, q) in enumerate(((b, c), (c, a), (a, b))):
+        np.add.at(grad_area, F[:, k], 0.5 * np.cross(nn, q - p))
+    tension = -grad_area[top].sum(axis=0)
+    # close the polyhedron: fans from each contact line's centroid, orientation from the
+    # boundary edges (those used once by the facets)
+    edges = {}
+    for f in F:
+        for i in range(3):
+            u, v = f[i], f[(i + 1) % 3]
+            edges[(u, v)] = edges.get((u, v), 0) + 1
+    boundary = [(u, v) for (u, v) in edges if (v, u) not in edges]
+    tris = [tuple(f) for f in F]
+    C = np.asarray(centre, float)
+    ctop = len(X)
+    Xc = np.vstack([X, C, np.zeros(3)])
+    low_c = ctop + 1
+    for u, v in boundary:
+        tris.append((v, u, ctop if top[u] else low_c))
+    T = np.array(tris)
+    A_, B_, C_ = Xc[T[:, 0]], Xc[T[:, 1]], Xc[T[:, 2]]
+    det = np.einsum("ij,ij->i", A_, np.cross(B_, C_))
+    zsum = A_[:, 2] + B_[:, 2] + C_[:, 2]
+    moving = np.zeros(len(Xc), bool)
+    moving[:ctop][top] = True
+    moving[ctop] = True
+    gv = np.zeros_like(Xc)
+    gz = np.zeros_like(Xc)
+    for k, (p, q) in enumerate(((B_, C_), (C_, A_), (A_, B_))):
+        cr = np.cross(p, q)
+        np.add.at(gv, T[:, k], cr / 6)
+        np.add.at(gz, T[:, k], cr * (zsum / 24)[:, None])
+        np.add.at(gz[:, 2], T[:, k], det / 24)
+    dV = gv[moving].sum(axis=0)
+    dZ = gz[moving].sum(axis=0)
+    laplace = pressure * dV - bond * dZ
+    return {"tension": tension, "laplace": laplace, "volume": float(det.sum() / 6)}
+
+
+def evolve(bridge: Bridge, schedule: Schedule = Schedule(), fd: tuple[str, ...] = (),
+           program: str | None = None, cache_dir: str | None = None) -> EvolverResult:
+    """Evolve ``bridge`` with Surface Evolver and return its energy, pressure and forces on the
+    upper solid (SI) with their discretisation uncertainties. ``fd`` names the parameters
+    ("shift", "gap") whose central energy differences give -dE/dx and the stiffness d2E/dx2."""
+    import time
+
+    for name in fd:
+        if name not in ("shift", "gap"):
+            raise ModelError(f"finite differences are taken in shift or gap, not {name!r}")
+    text, script, L = datafile(bridge, schedule, tuple(fd))
+    g = bridge.surface_tension
+    key = None
+    if cache_dir:
+        path = find_evolver(program)
+        key = hashlib.sha256((evolver_version(path) + "\n" + text + script).encode()).hexdigest()
+        cached = os.path.join(cache_dir, key[:2], key + ".json")
+        if os.path.exists(cached):
+            with open(cached) as fh:
+                res = EvolverResult.from_dict(json.load(fh))
+            res.cached = True
+            return res
+    t0 = time.perf_counter()
+    levels, meshes, fds = _parse(_run(text, script, schedule.timeout, program))
+    seconds = time.perf_counter() - t0
+    G = bridge.density * bridge.gravity * L * L / g
+    h, s = bridge.gap / L, bridge.shift / L
+    centre = (s, 0.0, h)
+    normal = (-math.sin(bridge.tilt), 0.0, math.cos(bridge.tilt))
+    forces = [mesh_forces(mm, lv[2], G, centre, normal) for mm, lv in zip(meshes, levels)]
+    fE, fF, fP = g * L * L, g * L, g / L
+
+    def est(vals, factor):
+        return Estimate.from_levels(vals).scaled(factor)
+
+    res = EvolverResult(
+        energy=est([lv[1] for lv in levels], fE),
+        pressure=est([lv[2] for lv in levels], fP),
+        force_x=est([f["tension"][0] + f["laplace"][0] for f in forces], fF),
+        force_z=est([f["tension"][2] + f["laplace"][2] for f in forces], fF),
+        tension_force_z=est([f["tension"][2] for f in forces], fF),
+        laplace_force_z=est([f["laplace"][2] for f in forces], fF),
+        tension_force_x=est([f["tension"][0] for f in forces], fF),
+        volume=levels[-1][3] * L ** 3, facets=levels[-1][4],
+        converged=all(lv[5] for lv in levels), seconds=seconds)
+    for name, rows in fds.items():
+        rows.sort()
+        force = [-(ep - em) / (2 * d) for _, ep, em, _e0, d in rows]
+        stiff = [(ep - 2 * e0 + em) / (d * d) for _, ep, em, e0, d in rows]
+        res.fd[name] = {"force": est(force, fF), "stiffness": est(stiff, g)}
+    if not res.converged:
+        raise SolverFailed("Surface Evolver: the energy did not settle within the Hessian steps "
+                           "at some refinement level")
+    if key:
+        os.makedirs(os.path.dirname(cached), exist_ok=True)
+        tmp = cached + ".tmp"
+        with open(tmp, "w") as fh:
+            json.dump(res.to_dict(), fh)
+        os.replace(tmp, cached)
+    return res
+
+
+def lateral_sweep(pad: Pad, gap: float, surface_tension: float, shifts, volume: float | None = None,
+                  schedule: Schedule = Schedule(), program: str | None = None,
+                  cache_dir: str | None = None) -> list[dict]:
+    """Lateral force and stiffness of a pinned bridge between two equal pads (circle or square)
+    against shift (sec. 4.3.5, figs. 4.29 and 4.31): volume pad area x gap unless given.
+    Each row: shift, force (energy difference, N) and its uncertainty, stiffness (second
+    difference, N/m) and its uncertainty, the pressure + tension force, energy, pressure."""
+    V = volume if volume is not None else pad.area * gap
+    rows = []
+    for s in shifts:
+        b = Bridge(pad, pad, gap, V, surface_tension, shift=float(s))
+        r = evolve(b, schedule, fd=("shift",), program=program, cache_dir=cache_dir)
+        f, k = r.fd["shift"]["force"], r.fd["shift"]["stiffness"]
+        rows.append({"shift": float(s), "force": f.value, "force_u": f.uncertainty,
+                     "stiffness": k.value, "stiffness_u": k.uncertainty,
+                     "mesh_force": r.force_x.value, "mesh_force_u": r.force_x.uncertainty,
+                     "energy": r.energy.value, "pressure": r.pressure.value,
+                     "axial_force": r.force_z.value, "seconds": r.seconds, "cached": r.cached})
+    return rows
