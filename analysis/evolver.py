@@ -329,9 +329,11 @@ def datafile(bridge: Bridge, schedule: Schedule = Schedule(),
             lines += ["energy:", "e1: 0", f"e2: {grav}", "e3: 0"]
         lines.append("")
     else:
-        e2 = [f"{_f(math.cos(upper.contact_angle))}*x/cos(tilt)"]
+        # energy integrands follow the edges' own (counter-clockwise) orientation, content
+        # integrands the facets' (seen on a run: a 60 deg angle came out 120 deg otherwise)
+        e2 = [f"{_f(-math.cos(upper.contact_angle))}*x/cos(tilt)"]
         if G > 0:
-            e2.append(f"-{grav}")
+            e2.append(grav)
         lines += ["constraint 10", "formula: -sin(tilt)*(x - shift) + cos(tilt)*(z - gap) = 0",
                   "energy:", "e1: 0", f"e2: {' + '.join(e2)}", "e3: 0",
                   "content:", "c1: 0", f"c2: -({content})", "c3: 0", ""]
@@ -417,7 +419,7 @@ def _script(sc: Schedule, fd: tuple[str, ...], upper_pad: bool) -> str:
         "quiet on;", "conj_grad on;", "hessian_normal on;", "lev := 0;", "conv_ok := 0;",
         # Newton steps on the normal motions only: the tangential ones are nearly singular
         # and, once free, let the mesh creep (the vertices slide, the discrete area falls)
-        f"cl_polish := {{ local olde; local it; it := 0; olde := 1e300;",
+        "cl_polish := { local olde; local it; it := 0; olde := 1e300;",
         f"  while (abs(olde - total_energy) > {sc.tolerance!r}*abs(total_energy) and it < {sc.hessian_steps}) do",
         "  { olde := total_energy; hessian_seek; it := it + 1 };",
         f"  conv_ok := (abs(olde - total_energy) <= {10 * sc.tolerance!r}*abs(total_energy)) }}",

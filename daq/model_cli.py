@@ -326,6 +326,91 @@ def model_lateral_stiffness(args) -> dict:
     return _collapse(rows, {"gap": "m", "stiffness": "N/m", "force": "N", "shift": "m"})
 
 
+def _evolver_schedule(args):
+    from capillab.analysis import evolver
+
+    levels = 3 if args.levels is None else int(_q(args, "levels", "", ge=2, le=5))
+    segments = 8 if args.segments is None else int(_q(args, "segments", "", ge=4, le=64))
+    if (args.pad or "circle") == "square":
+        segments = max(16, 4 * math.ceil(segments / 4))
+    return evolver.Schedule(segments=segments, levels=levels)
+
+
+def model_lateral(args) -> dict:
+    """Lateral force and stiffness of a pinned bridge between two equal pads shifted by s,
+    from Surface Evolver minimal surfaces (sec. 4.3.5, figs. 4.29, 4.31), beside the cylinder
+    model (4.58, 4.60, 4.61) or the prism model (4.64, 4.65)."""
+    from capillab.analysis import evolver, lateral
+
+    shape = args.pad or "circle"
+    if shape not in ("circle", "square"):
+        raise ConfigError(f"--pad must be circle or square, got {shape!r}")
+    if shape == "circle":
+        size = _q(args, "radius", "m", gt=0)
+    else:
+        size = _q(args, "size", "m", gt=0)
+    g = _gamma(args)
+    gaps = _gaps(args, positive=True)
+    if len(gaps) != 1:
+        raise ConfigError("model lateral: --gap takes one value")
+    h = gaps[0]
+    shifts = parse_range(args.shift or "0", "m", "--shift")
+    for s in shifts:
+        _checked("shift", s, "m", {"ge": 0, "le": 2 * size})
+    pad = evolver.Pad(shape, size)
+    V = _q(args, "volume", "m^3", required=False, gt=0) or pad.area * h
+    cache = None if args.no_cache else evolver.default_cache_dir()
+    rows = evolver.lateral_sweep(pad, h, g, shifts, V, _evolver_schedule(args), cache_dir=cache)
+    out = []
+    for r in rows:
+        s = r["shift"]
+        if shape == "circle":
+            model_f = float(lateral.circular_lateral_force(size, h, g, s))
+            lin_f = -math.pi * size * g * s / h                              # (4.60)
+            model_k = lateral.circular_lateral_stiffness(size, h, g)        # (4.61)
+        else:
+            model_f = float(lateral.square_lateral_force(size, h, g, s))    # (4.64)
+            lin_f = -2 * size * g * s / h
+            model_k = lateral.square_lateral_stiffness(size, h, g, s)       # (4.65)
+        out.append({"shift": s, "force": r["force"], "force_uncertainty": r["force_u"],
+                    "stiffness": r["stiffness"], "stiffness_uncertainty": r["stiffness_u"],
+                    "mesh_force": r["mesh_force"], "model_force": model_f, "linear_force": lin_f,
+                    "model_stiffness": model_k, "pressure": r["pressure"],
+                    "seconds": r["seconds"], "cached": r["cached"]})
+    res = _collapse(out, {"shift": "m", "force": "N", "force_uncertainty": "N", "stiffness": "N/m",
+                          "stiffness_uncertainty": "N/m", "mesh_force": "N", "model_force": "N",
+                          "linear_force": "N", "model_stiffness": "N/m", "pressure": "Pa",
+                          "seconds": "s"})
+    res.update({"pad": shape, "size": size, "gap": h, "volume": V, "surface_tension": g})
+    res["units"].update({"size": "m", "gap": "m", "volume": "m^3", "surface_tension": "N/m"})
+    return res
+
+
+def _lateral_table(res: dict) -> str:
+    """The lateral model as a table: uN, N/m, um."""
+    keys = ("shift", "force", "force_uncertainty", "stiffness", "stiffness_uncertainty",
+            "mesh_force", "model_force", "linear_force", "model_stiffness")
+    rows = [dict(zip(keys, vals)) for vals in zip(*[res[k] if isinstance(res[k], list) else [res[k]]
+                                                      for k in keys])]
+    circle = res["pad"] == "circle"
+    what = (f"circular pads R = {res['size'] * 1e6:g} um" if circle
+            else f"square pads c = {res['size'] * 1e6:g} um")
+    lines = [f"Surface Evolver, pinned bridge between {what}, gap {res['gap'] * 1e6:g} um, "
+             f"gamma {res['surface_tension']:g} N/m, volume {res['volume'] * 1e12:.4g} nL",
+             f"forces oppose the shift; model: {'eq. 4.58 / 4.60 / 4.61' if circle else 'eq. 4.64 / linear / 4.65'}",
+             f"{'shift':>8} {'Evolver force':>22} {'stiffness':>20} {'model F':>10} "
+             f"{'linear F':>10} {'model k':>9}",
+             f"{'um':>8} {'uN':>22} {'N/m':>20} {'uN':>10} {'uN':>10} {'N/m':>9}"]
+    for r in rows:
+        lines.append(f"{r['shift'] * 1e6:8.2f} {r['force'] * 1e6:12.4f} +- {r['force_uncertainty'] * 1e6:<7.2g}"
+                     f" {r['stiffness']:10.4f} +- {r['stiffness_uncertainty']:<7.2g}"
+                     f" {r['model_force'] * 1e6 + 0.0:10.4f} {r['linear_force'] * 1e6 + 0.0:10.4f}"
+                     f" {r['model_stiffness']:9.4f}")
+    lines.append("uncertainties: Richardson extrapolation over the refinement levels "
+                 "(discretisation only)")
+    return "\n".join(lines)
+
+
 MODELS = {
     "bridge": (model_bridge, "pinned bridge between circular pads (exact, parabolic)"),
     "sphere-plane": (model_sphere_plane, "non-pinned meniscus between a sphere and a plane"),
@@ -334,7 +419,11 @@ MODELS = {
     "lateral-map": (model_lateral_map, "the tau_d map over an (alpha, m~) grid"),
     "kelvin-voigt": (model_kelvin_voigt, "axial k, b, m of a pinned bridge"),
     "lateral-stiffness": (model_lateral_stiffness, "lateral stiffness of circular or square pads"),
+    "lateral": (model_lateral, "lateral force and stiffness against shift from Surface Evolver "
+                               "(circular or square pads)"),
+    "lateral-evolver": (model_lateral, "the same as lateral"),
 }
+TABLES = {"lateral": _lateral_table, "lateral-evolver": _lateral_table}
 
 
 def add_parser(sub) -> None:
@@ -342,10 +431,13 @@ def add_parser(sub) -> None:
     m.add_argument("model", choices=sorted(MODELS))
     for opt in ("radius", "gap", "volume", "surface-tension", "angle-sphere", "angle-plane",
                 "alpha", "mass-ratio", "viscosity", "density", "size", "shift", "liquid", "out",
-                "solid", "half-angle", "tip-radius", "lower", "cavity-angle", "cavity-radius"):
+                "solid", "half-angle", "tip-radius", "lower", "cavity-angle", "cavity-radius",
+                "pad", "levels", "segments"):
         m.add_argument(f"--{opt}")
     m.add_argument("--shape", choices=["circle", "square"], default="circle")
     m.add_argument("--json", action="store_true")
+    m.add_argument("--no-cache", action="store_true",
+                   help="lateral: do not read or write the Surface Evolver result cache")
     m.set_defaults(func=run_model)
 
 
@@ -353,7 +445,8 @@ def run_model(args) -> int:
     from .output import print_json
 
     func, _ = MODELS[args.model]
-    if args.model in ("bridge", "sphere-plane", "meniscus", "kelvin-voigt", "lateral-stiffness") and args.gap is None:
+    if args.model in ("bridge", "sphere-plane", "meniscus", "kelvin-voigt", "lateral-stiffness",
+                      "lateral", "lateral-evolver") and args.gap is None:
         raise ConfigError(f"model {args.model}: --gap is required")
     if args.model in ("lateral-damping", "lateral-map") and (args.alpha is None or args.mass_ratio is None):
         raise ConfigError(f"model {args.model}: --alpha and --mass-ratio are required")
@@ -369,6 +462,8 @@ def run_model(args) -> int:
         return 1
     if args.json:
         print_json(result)
+    elif args.model in TABLES:
+        print(TABLES[args.model](result))
     else:
         for key, value in result.items():
             if key == "units":
