@@ -32,7 +32,8 @@ two ways, which the seed says are equal (sec. 4.2.1, [96]):
 Each result carries a discretisation uncertainty from the refinement levels (every refinement
 halves the edges): with three levels or more, Richardson extrapolation with the observed order
 (clamped to 1-4; 2 if it cannot be seen), the uncertainty being the size of the correction;
-with two levels, the difference of the last two over 3 (order 2).
+the uncertainty is the size of that correction, and never less than the order-2 one
+(the difference of the last two levels over 3), which is all two levels give.
 
 Results may be cached on disk (``cache_dir``), keyed by the datafile, the script and the
 program's version, so a report or a campaign does not pay twice.
@@ -186,8 +187,10 @@ class Estimate:
             if d1 != 0 and d2 != 0 and d1 * d2 > 0:
                 order = min(4.0, max(1.0, math.log2(abs(d1 / d2))))
         corr = d2 / (2 ** order - 1)
+        # never less than the order-2 estimate: a fast apparent order on three coarse levels
+        # is not to be trusted with the whole uncertainty
         floor = 1e-12 * abs(q[-1])
-        return cls(q[-1] + corr, max(abs(corr), floor), q, order)
+        return cls(q[-1] + corr, max(abs(corr), abs(d2) / 3, floor), q, order)
 
     def scaled(self, factor: float) -> Estimate:
         return Estimate(self.value * factor, abs(self.uncertainty * factor),
