@@ -6,6 +6,7 @@ three levels: about a second a run). Tolerances are the Richardson uncertainty o
 The heavier reproduction (finer meshes, the fig. 4.29 sweep) is ``benchmarks/evolver.py``.
 """
 import math
+import os
 import shutil
 
 import pytest
@@ -15,6 +16,9 @@ from capillab.analysis import lateral, pinned
 from capillab.analysis.errors import ModelError, SolverFailed
 
 HAVE_EVOLVER = any(shutil.which(n) for n in ev._CANDIDATES)
+if not HAVE_EVOLVER and os.environ.get("CAPILLAB_REQUIRE_EVOLVER"):
+    raise RuntimeError("CAPILLAB_REQUIRE_EVOLVER is set but Surface Evolver is not installed "
+                       "(apt-get install evolver-nox)")
 needs_evolver = pytest.mark.skipif(
     not HAVE_EVOLVER, reason="Surface Evolver is not installed (apt-get install evolver-nox; "
                              ".ci/run installs it)")
