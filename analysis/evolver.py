@@ -5,8 +5,9 @@ A bridge of fixed volume spans a lower solid at z = 0 and an upper solid whose c
 (shift, 0, gap), tilted by ``tilt`` about the y axis. Each solid is either
 
 - a pad (``Pad("circle", radius)`` or ``Pad("square", side)``) on which the contact line is
-  pinned to the pad's rim (the contact line is a curve on two constraints: the pad's plane and
-  a sphere about the pad's centre for a circle, the side planes for a square), or
+  pinned to the pad's rim (a parametric boundary whose vertices are fixed at their parameter
+  and follow the shift, gap and tilt; vertices free to slide along the rim made the Hessian
+  steps stall), or
 - a plane with a contact angle (``Plane(theta)``): the contact line slides on the plane, and the
   wetted area's energy -gamma cos(theta) A_SL enters through a line integral over the contact
   line (Stokes, eqs. 4.12-4.17).
@@ -20,7 +21,8 @@ subprocess on a datafile written here, in units of a length ``L`` (the pad radiu
 square's side, or V^(1/3)) and surface tension 1, with a script that, at each refinement level,
 evolves (gradient steps, then Hessian steps until the energy changes by less than a tolerance),
 prints energy, pressure and volume, dumps the mesh, and optionally moves a parameter (the shift
-or the gap) by +-delta to take the energy's central difference. Forces on the upper solid come
+or the gap) by +-delta, carrying the mesh along (a shear or a stretch) and re-converging with
+Newton steps on the normal motions only, to take the energy's central differences. Forces on the upper solid come
 two ways, which the seed says are equal (sec. 4.2.1, [96]):
 
 - virtual work by finite differences of the minimum energy in the displacement
