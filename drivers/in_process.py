@@ -119,10 +119,10 @@ class LinkedInput:
         self.link, self.name = link, link.name
 
     def start(self, rate: float, block_size: int) -> None:
-        self.link.request(f"START {rate!r} {int(block_size)}")
+        self.link.request(f"START {float(rate)!r} {int(block_size)}")
 
     def read_block(self, timeout: float = 5.0) -> Block:
-        h, payload = self.link.request(f"READ {timeout!r}", overall=timeout + self.link.t.timeout)
+        h, payload = self.link.request(f"READ {float(timeout)!r}", overall=timeout + self.link.t.timeout)
         data = np.frombuffer(payload, dtype="<f8").reshape(h["shape"]).copy()
         return Block(float(h["t0"]), float(h["rate"]), data, tuple(h["channels"]))
 

@@ -245,11 +245,9 @@ class SimulatedBench(BenchFaults):
                        "theta_gripper_advancing_deg": cfg.theta_sphere_advancing_deg,
                        "theta_component_advancing_deg": cfg.theta_plane_advancing_deg},
             # a served bench answers on the wall clock from another process's threads: the
-            # watchdog allows for a loaded machine's jitter; samples every 5 ms (0.5 um of the
-            # retract) are plenty for the pull-off force and the rupture distance
+            # watchdog allows for a loaded machine's jitter
             "protocol": {"approach_start": cfg.contact_position + 0.45e-3,
-                         "approach_limit": cfg.contact_position - 0.3e-3, "max_sample_gap": 0.5,
-                         "sample_period": 5e-3},
+                         "approach_limit": cfg.contact_position - 0.3e-3, "max_sample_gap": 0.5},
         }
         bench = cls(world, [lkg, coarse, fine], config)
         cls._pull_off_camera(bench, parts)

@@ -282,12 +282,21 @@ class PullOffWorld:
                 self.history.append(self.t, deflection=self.deflection)
 
     def _evaporation_rates(self) -> tuple[float, float, float]:
-        """Volume lost per second by the bridge, the sphere's drop and the plane's drop now."""
+        """Volume lost per second by the bridge, the sphere's drop and the plane's drop now
+        (recomputed when a volume has moved by 1e-4 of itself: the rate goes as V^(1/3))."""
         if not self.cfg.evaporation or self.liquid.name.lower() not in physics_liquid.VOLATILITY:
             return 0.0, 0.0, 0.0
-        rho, name = self.liquid.density, self.liquid.name
-        rate = physics_liquid.evaporation_rate
-        return rate(name, rho, self.volume), rate(name, rho, self.v_sphere), rate(name, rho, self.v_plane)
+        key = tuple(round(math.log(max(v, 1e-30)) * 1e4) for v in (self.volume, self.v_sphere, self.v_plane))
+        if key != self._rates_key:
+            rho, name = self.liquid.density, self.liquid.name
+            rate = physics_liquid.evaporation_rate
+            self._rates_key = key
+            self._rates = (rate(name, rho, self.volume), rate(name, rho, self.v_sphere),
+                           rate(name, rho, self.v_plane))
+        return self._rates
+
+    _rates_key = None
+    _rates = (0.0, 0.0, 0.0)
 
     def _evaporate(self, dt: float, rates: tuple[float, float, float]) -> None:
         if self.bridged:
