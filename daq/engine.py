@@ -359,8 +359,10 @@ def run_protocol(protocol, ctx: RunContext) -> tuple[str, str]:
                 log.warning("cannot record the fault: %s", exc)
         results = ctx.instruments.stop_all()
         if lost is not None:
-            results = [r for r in results if r.instrument != lost] + ctx.instruments.reconnect_and_stop(
-                lost, ctx.event)
+            # the lost one reopened and stopped; what is built on it re-stopped through it
+            again = ctx.instruments.reconnect_and_stop(lost, ctx.event)
+            redone = {r.instrument for r in again}
+            results = [r for r in results if r.instrument not in redone] + again
         try:
             ctx._record_stops(results)
         except Exception as exc:   # the file may be what failed; the stops were still sent

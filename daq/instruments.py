@@ -131,13 +131,48 @@ class Instruments:
                     inst.stop()
                 if note:
                     note("reconnect", detail=f"{name}: attempt {attempt} reconnected and stopped")
-                return [StopResult(name, spec.name, True, f"reconnected (attempt {attempt})")]
+                return ([StopResult(name, spec.name, True, f"reconnected (attempt {attempt})")]
+                        + self._restop_derived(name, note))
             except Exception as exc:   # each attempt is reported, then the next one
                 last = f"{type(exc).__name__}: {exc}"
                 if note:
                     note("reconnect", detail=f"{name}: attempt {attempt} failed: {last}"[:230])
                 clock.sleep(0.1)
         return [StopResult(name, spec.name, False, f"link lost, reconnect failed ({last})")]
+
+    def dependents(self, name: str) -> list[str]:
+        """The instruments built on ``name`` (a piezo drive on its generator), directly or not,
+        in dependency order."""
+        out: list[str] = []
+        frontier = [name]
+        while frontier:
+            base = frontier.pop(0)
+            for n, cfg in self.bench.instruments.items():
+                if n not in out and any(dict(cfg).get(d) == base for d in self.bench.specs[n].depends_on):
+                    out.append(n)
+                    frontier.append(n)
+        return out
+
+    def _restop_derived(self, name: str, note=None) -> list[StopResult]:
+        """After ``name`` was reopened: rebuild what is built on it (a derived drive holds the
+        old, dead link) on the new instrument and stop it again, so its safe state is confirmed
+        through the live link (issue 24: the piezo was reported "may still be outputting")."""
+        results = []
+        for dep_name in self.dependents(name):
+            spec, cfg = self.bench.specs[dep_name], self.bench.instruments[dep_name]
+            try:
+                deps = {d: self.by_name[dict(cfg)[d]] for d in spec.depends_on}
+                inst = spec.build(cfg, dep_name, deps, self.env)
+                self.by_name[dep_name] = inst
+                if isinstance(inst, Stoppable):
+                    inst.stop()
+                if note:
+                    note("reconnect", detail=f"{dep_name}: rebuilt on the reconnected {name} and stopped")
+                results.append(StopResult(dep_name, spec.name, True, f"re-stopped after {name} reconnected"))
+            except Exception as exc:   # each derived instrument is reported
+                results.append(StopResult(dep_name, spec.name, False,
+                                          f"not re-stopped after {name} reconnected: {type(exc).__name__}: {exc}"))
+        return results
 
     def close(self) -> None:
         for inst in reversed(list(self.by_name.values())):

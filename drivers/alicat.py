@@ -18,6 +18,11 @@ p. 36: "Each unit may be polled individually using the command (unit ID)<CR>"; A
 - ``<id>HC`` hold the valve closed, ``<id>C`` cancel the hold (same p. 43 / p. 32).
 - ``<id>VE``: firmware version (Alicat serial tutorial, "Query the current firmware version").
 
+The safe state (docs/design.md section 8, issue 24): ``stop()`` sets the setpoint to the
+bench file's ``safe_flow`` (default 0, no flow) and confirms it twice: the echoed frame of the
+``S`` command and a fresh poll must both carry it; so the controller is ``Stoppable`` and the
+engine stops it with every other output on any fault, and again after a reconnect.
+
 A command the unit does not know is answered ``?`` (numat ``alicat``: "If a gas mix is not
 successfully created, ? is returned"). Flows are in m^3/s at the unit's standard conditions at
 this boundary; the wire carries the unit's engineering units.
@@ -74,7 +79,7 @@ class AlicatMFC:
     """One Alicat flow controller, addressed by its unit ID."""
 
     def __init__(self, transport: Transport, unit_id: str = "A", name: str = "alicat",
-                 flow_unit: str = "SLPM", full_scale: float = 1e-3 / 60.0):
+                 flow_unit: str = "SLPM", full_scale: float = 1e-3 / 60.0, safe_flow: float = 0.0):
         unit_id = unit_id.upper()
         if not _ID.match(unit_id):
             raise ValueError(f"{name}: unit ID must be one letter A-Z, got {unit_id!r}")
@@ -85,11 +90,15 @@ class AlicatMFC:
         self.t, self.id, self.name = transport, unit_id, name
         self.flow_unit, self.unit_si = flow_unit, FLOW_UNITS[flow_unit]
         self.full_scale = float(full_scale)
+        if not (math.isfinite(safe_flow) and 0.0 <= safe_flow <= self.full_scale):
+            raise ValueError(f"{name}: safe_flow {safe_flow!r} m^3/s outside 0..full scale")
+        self.safe_flow = float(safe_flow)
         self.firmware = self._line("VE")
 
     # --- wire ---------------------------------------------------------------------------
     def _line(self, command: str) -> str:
         wire = f"{self.id}{command}"
+        self.t.check_quiet(wire.encode("ascii") + b"\r")     # no stale frame answers this one
         self.t.write(wire.encode("ascii") + b"\r")
         raw = self.t.read_until(b"\r")
         try:
@@ -129,6 +138,16 @@ class AlicatMFC:
     def setpoint(self) -> float:
         return self.poll()["setpoint"] * self.unit_si
 
+    def stop(self) -> None:
+        """The safe state: the setpoint at ``safe_flow``, confirmed by the echo and by a fresh
+        poll (within the echo tolerance); InstrumentError otherwise."""
+        self.t.flush()                 # a stop goes out whatever was left on the link
+        self.set_flow(self.safe_flow)
+        got = self.setpoint()
+        if abs(got - self.safe_flow) > 0.005 * self.full_scale:
+            raise CommandRejected(self.name, f"stop not confirmed: the setpoint reads {got:.4g} m^3/s, "
+                                  f"not the safe {self.safe_flow:.4g} m^3/s", self.id)
+
     def hold_closed(self) -> None:
         frame = parse_frame(self._line("HC"), self.id, self.name, self.id + "HC")
         if "HLD" not in frame["status"]:
@@ -153,25 +172,27 @@ def _spec():
 
     from capillab.quantities import Q
 
-    from .interfaces import FlowController
-    from .registry import DriverSpec, LinkConfig
+    from .interfaces import FlowController, Stoppable
+    from .registry import STOP_GENERATOR, DriverSpec, LinkConfig
     from .transport import open_transport
 
     class AlicatConfig(LinkConfig):
         unit_id: Literal[tuple("ABCDEFGHIJKLMNOPQRSTUVWXYZ")] = "A"
         flow_unit: Literal["SLPM", "SCCM", "SCCS", "SLPS"] = "SLPM"
         full_scale: Q("m^3/s", gt=0) = 1e-3 / 60.0
+        safe_flow: Q("m^3/s", ge=0) = 0.0        # the setpoint of the safe state (stop)
 
     def build(config, name, deps, env):
         transport = open_transport(config.url, name=name, timeout=config.timeout)
         try:
             return AlicatMFC(transport, config.unit_id, name=name, flow_unit=config.flow_unit,
-                             full_scale=config.full_scale)
+                             full_scale=config.full_scale, safe_flow=config.safe_flow)
         except Exception:
             transport.close()
             raise
 
-    return DriverSpec("alicat-mc", AlicatConfig, build, (FlowController,), simulator="alicat-mc",
+    return DriverSpec("alicat-mc", AlicatConfig, build, (FlowController, Stoppable), simulator="alicat-mc",
+                      stop_rank=STOP_GENERATOR,
                       description="Alicat MC mass-flow controller (ASCII serial, polled by unit ID)")
 
 

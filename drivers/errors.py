@@ -42,6 +42,11 @@ class ProtocolError(InstrumentError):
     """The reply does not parse as the protocol says."""
 
 
+class StaleReply(ProtocolError):
+    """Bytes were waiting on the link before a query: a duplicated, late or unasked reply,
+    which would otherwise be taken for the next answer (issue 24; Transport.check_quiet)."""
+
+
 class CommandRejected(InstrumentError):
     """The instrument answered with an error code; ``code`` holds it."""
 

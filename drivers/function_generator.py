@@ -6,7 +6,12 @@ CommandRejected with the instrument's own message.
 ``APPLy:<function> <f>,<Vpp>,<offset>`` (33220A User's Guide, chapter 4 "Using the APPLy
 Command"), after an explicit ``OUTP:LOAD`` (INF unless told otherwise: an amplifier input is
 high impedance; the APPLy limits depend on the termination, which APPLy does not change) and
-``VOLT:UNIT VPP``. Separate ``FUNC``/``FREQ``/``VOLT``/``VOLT:OFFS`` commands can pass through a
+``VOLT:UNIT VPP``. No stale replies (issue 24): before every query the link must be quiet
+(Transport.check_quiet: a duplicated or late reply is a StaleReply, never the next answer),
+and a ``SYST:ERR?`` reply must have its own shape, ``<code>,"<message>"`` (SCPI-99 vol. 2,
+21.8.8; 33220A User's Guide p. 230), which the reply to any other query of this driver
+does not. The stop (``OUTP OFF``) is confirmed by reading ``OUTP?`` back as ``0`` after the
+error queue said 0: a one-behind ``SYST:ERR?`` reply cannot satisfy both. Separate ``FUNC``/``FREQ``/``VOLT``/``VOLT:OFFS`` commands can pass through a
 state the generator must correct, with a -221 "Settings conflict" (User's Guide p. 184,
 VOLTage:OFFSet "Limits Due to Amplitude"). ``MODEL_LIMITS`` is checked before anything is sent.
 
@@ -24,9 +29,13 @@ ASSUMPTIONS
 from __future__ import annotations
 
 import math
+import re
 
 from .errors import CommandRejected, LimitError, ProtocolError
 from .transport import Transport
+
+#: a SYST:ERR? reply: a signed code, a comma, a quoted message (SCPI-99 vol. 2, 21.8.8)
+ERROR_REPLY = re.compile(r'^([+-]?\d+),"(.*)"$')
 
 FUNCTIONS = {"sine": "SIN", "square": "SQU", "ramp": "RAMP"}
 #: the generators' own limits (data sheets; see ASSUMPTIONS), checked before sending. Amplitudes
@@ -56,20 +65,22 @@ class FunctionGenerator:
 
     # -- wire ---------------------------------------------------------------------------------
     def query(self, cmd: str) -> str:
-        self.t.write(cmd.encode() + b"\n")
+        raw = cmd.encode() + b"\n"
+        self.t.check_quiet(raw)
+        self.t.write(raw)
         return self.t.read_until(b"\n").decode("ascii", "replace").strip()
 
     def error(self) -> tuple[int, str]:
         reply = self.query("SYST:ERR?")
-        code, _, message = reply.partition(",")
-        try:
-            return int(code), message.strip().strip('"')
-        except ValueError:
-            raise ProtocolError(self.name, "SYST:ERR? reply does not start with a code", b"SYST:ERR?\n",
-                                reply.encode()) from None
+        m = ERROR_REPLY.match(reply)
+        if m is None:
+            raise ProtocolError(self.name, 'SYST:ERR? reply is not <code>,"<message>"', b"SYST:ERR?\n",
+                                reply.encode())
+        return int(m.group(1)), m.group(2)
 
     def send(self, cmd: str) -> None:
         raw = cmd.encode() + b"\n"
+        self.t.check_quiet(raw)
         self.t.write(raw)
         code, message = self.error()
         if code:
@@ -189,7 +200,15 @@ class FunctionGenerator:
         self.output(True)
 
     def stop(self) -> None:
+        """The safe state: output off, confirmed. Whatever was left on the link is discarded
+        first (a stop goes out after any fault); ``OUTP OFF``, the error queue must read 0, and
+        ``OUTP?`` must read back ``0``, else InstrumentError."""
+        self.t.flush()
         self.output(False)
+        state = self.query("OUTP?")
+        if state not in ("0", "OFF"):
+            raise ProtocolError(self.name, f"stop not confirmed: OUTP? reads {state!r} after OUTP OFF",
+                                b"OUTP?\n", state.encode())
 
     def close(self) -> None:
         self.t.close()

@@ -320,6 +320,7 @@ class KeyenceLKG:
         ``reply_wait`` raises the transport's idle timeout for this one reply (R0 on the
         LK-G5000)."""
         raw = cmd.encode("ascii") + CR
+        self.t.check_quiet(raw)        # a duplicated reply must not answer this query (issue 24)
         self.t.write(raw)
         wait = self.t.timeout if reply_wait is None else max(reply_wait, self.t.timeout)
         data = self.t.read_until(CR, idle=wait, overall=wait)
@@ -610,6 +611,7 @@ class KeyenceLKG:
                 received[1] = received[0]
                 progress(min(received[0], expected), expected)
 
+        self.t.check_quiet(raw)
         self.t.write(raw)
         data = self.t.read_until(CR, idle=max(self.download_idle, self.t.timeout),
                                  overall=self.download_limit(expected), on_data=on_data)

@@ -28,6 +28,7 @@ from .errors import (
     LimitError,
     ProtocolError,
 )
+from .plausibility import FOLLOWING_ERROR, MotionEnvelope
 from .transport import Transport
 
 LF = b"\n"
@@ -71,6 +72,11 @@ ASSUMPTIONS = {
     "wave_start": "a SIN_P wave with start point 0 begins at its minimum (offset); the axis is "
                   "moved there before WGO (PIPython samples/advanced/wavegenerator_circle.py)",
     "baudrate": f"{DEFAULT_BAUDRATE} baud on RS-232 (PIPython samples/connect_daisychain.py)",
+    "plausibility": "a POS? reply further from the last good one than the fastest commanded VEL "
+                    "allows in the time between the two queries, plus following_error (default "
+                    "5 um, assumed), is a ProtocolError (drivers/plausibility.py, issue 24); "
+                    "not checked before the first VEL on a connection, after FRF, or while the "
+                    "wave generator runs",
 }
 
 _FLOAT = NUMBER
@@ -107,7 +113,7 @@ class PIGCS2:
     def __init__(self, transport: Transport, name: str = "pi", model: str = "C-863",
                  axis: str | None = None, address: int | None = None,
                  unit_scale: float | None = None, servo_cycle: float | None = None,
-                 stop_settle: float = 0.5):
+                 stop_settle: float = 0.5, following_error: float = FOLLOWING_ERROR):
         self.t = transport
         self.name = name
         self.model = model
@@ -119,6 +125,9 @@ class PIGCS2:
         self._soft: dict[str, tuple[float, float]] = {}
         self._clear_pending = False
         self.axis = axis or self.axes()[0]
+        self.envelope = MotionEnvelope(name, following_error)   # the default axis's readings
+        self._velocity: float | None = None                      # the last VEL accepted
+        self._waving = False                                     # the wave generator drives the axis
 
     # --- wire ---------------------------------------------------------------------------
     def _frame(self, cmd: str | bytes) -> bytes:
@@ -152,6 +161,7 @@ class PIGCS2:
 
     def _exchange(self, cmd: str | bytes, retry: bool) -> list[str]:
         raw = self._frame(cmd)
+        self.t.check_quiet(raw)        # an unasked reply waiting is a fault, not the answer
         self.t.write(raw)
         try:
             return self._read_reply(raw)
@@ -189,6 +199,7 @@ class PIGCS2:
         """A set command, then ``ERR?``; a non-zero code raises CommandRejected."""
         self._clear_stop_error()
         raw = self._frame(cmd)
+        self.t.check_quiet(raw)
         self.t.write(raw)
         code = self.error()
         if code:
@@ -252,7 +263,9 @@ class PIGCS2:
         return self._flag("SVO?", axis)
 
     def reference(self, axis=None, wait: bool = True, timeout: float = 60.0) -> None:
-        """``FRF``: reference move to the reference switch, then wait until ``FRF?`` is 1."""
+        """``FRF``: reference move to the reference switch, then wait until ``FRF?`` is 1. The
+        reference move's speed is the controller's own: the next position is a new baseline."""
+        self.envelope.reset()
         self.send(f"FRF {self.axis if axis is None else axis}")
         if wait:
             deadline = clock.now() + timeout
@@ -323,6 +336,8 @@ class PIGCS2:
         if not (lo - 1e-12 <= position <= hi + 1e-12):
             raise LimitError(self.name, f"target {position:.9g} m outside the soft limits "
                              f"[{lo:.9g}, {hi:.9g}] m of axis {axis}", f"MOV {axis} ...")
+        if axis == self.axis:
+            self.envelope.moving()
         self.send(f"MOV {axis} {position / self.scale:.7f}")
 
     def move_by(self, distance: float, axis=None) -> None:
@@ -333,16 +348,31 @@ class PIGCS2:
         if not (lo - 1e-12 <= target <= hi + 1e-12):
             raise LimitError(self.name, f"relative move to {target:.9g} m leaves the soft limits "
                              f"[{lo:.9g}, {hi:.9g}] m", f"MVR {axis} ...")
+        if axis == self.axis:
+            self.envelope.moving()
         self.send(f"MVR {axis} {distance / self.scale:.7f}")
 
     def position(self, axis=None) -> float:
-        return self._num("POS?", axis) * self.scale
+        """``POS?`` in m. On the default axis the reading is checked against the commanded
+        motion since the last good one (drivers/plausibility.py): one that cannot be true is a
+        ProtocolError naming the command and the reply, and is not remembered."""
+        axis = self.axis if axis is None else str(axis)
+        t_query = clock.now()
+        text = self._one("POS?", axis)
+        value = parse_float(text, self.name, f"POS? {axis}", text) * self.scale
+        if axis != self.axis or self._waving:
+            self.envelope.reset()
+            return value
+        return self.envelope.check(value, t_query, clock.now(), self._frame(f"POS? {axis}"), f"{axis}={text}")
 
     def target(self, axis=None) -> float:
         return self._num("MOV?", axis) * self.scale
 
     def on_target(self, axis=None) -> bool:
-        return self._flag("ONT?", axis)
+        on = self._flag("ONT?", axis)
+        if on and (axis is None or str(axis) == self.axis):
+            self.envelope.still(self._velocity)
+        return on
 
     def wait_on_target(self, axis=None, timeout: float = 60.0, poll: float = 0.01) -> None:
         deadline = clock.now() + timeout
@@ -355,6 +385,9 @@ class PIGCS2:
         if not (math.isfinite(velocity) and velocity > 0):
             raise LimitError(self.name, f"velocity {velocity!r} m/s must be positive", "VEL")
         self.send(f"VEL {self.axis if axis is None else axis} {velocity / self.scale:.7f}")
+        if axis is None or str(axis) == self.axis:
+            self._velocity = velocity
+            self.envelope.commanded_velocity(velocity)
 
     def velocity(self, axis=None) -> float:
         return self._num("VEL?", axis) * self.scale
@@ -363,6 +396,7 @@ class PIGCS2:
         """``HLT``: decelerate the axis to a stop (sets error 10, which is read and cleared)."""
         self._clear_stop_error()
         raw = self._frame(f"HLT {self.axis if axis is None else axis}")
+        self.t.check_quiet(raw)
         self.t.write(raw)
         code = self.error()
         if code not in (0, 10):
@@ -374,6 +408,7 @@ class PIGCS2:
         InstrumentError when the stop is not confirmed; after a lost reply #24 is sent too."""
         raw = self._frame("STP")
         try:
+            self.t.flush()               # a stop goes out whatever was left on the link
             self.t.write(raw)
             code = self.error()
         except InstrumentError as exc:
@@ -390,6 +425,8 @@ class PIGCS2:
                                       f"(mask 0x{mask:X}) {self.stop_settle:g} s after STP", raw,
                                       f"{mask:X}")
             clock.sleep(0.01)
+        self._waving = False
+        self.envelope.still(self._velocity)
 
     def _stop_mask(self, raw: bytes) -> int:
         try:
@@ -459,6 +496,7 @@ class PIGCS2:
             raise LimitError(self.name, f"{frequency:g} Hz needs fewer than 8 points per period at a "
                              f"{cycle * 1e6:g} us servo cycle", "WAV")
         a, o = amplitude_pp / self.scale, start / self.scale
+        self._waving = True          # the wave's speed is not VEL's: unchecked while it runs
         self.send(f"WAV {table} X SIN_P {points} {a:.6f} {o:.6f} {points} 0 {points // 2}")
         self.send(f"WSL {generator} {table}")
         self.send(f"WGC {generator} {int(cycles)}")
@@ -471,6 +509,8 @@ class PIGCS2:
 
     def wave_stop(self, generator: int = 1) -> None:
         self.send(f"WGO {generator} 0")
+        self._waving = False
+        self.envelope.reset()
 
     def wave_running(self, generator: int = 1) -> bool:
         text = self._axis_values("WGO?", [str(generator)])[str(generator)]
@@ -518,13 +558,15 @@ def _spec():
         unit_scale: float | None = None
         servo_cycle: Q("s", gt=0) | None = None
         stop_settle: Q("s", gt=0, le=10) = 0.5
+        following_error: Q("m", gt=0, le=1e-3) = FOLLOWING_ERROR
 
     def build(config, name, deps, env):
         transport = open_transport(config.url, name=name, timeout=config.timeout)
         try:
             return PIGCS2(transport, name=name, model=config.model, axis=config.axis,
                           address=config.address, unit_scale=config.unit_scale,
-                          servo_cycle=config.servo_cycle, stop_settle=config.stop_settle)
+                          servo_cycle=config.servo_cycle, stop_settle=config.stop_settle,
+                          following_error=config.following_error)
         except Exception:
             transport.close()
             raise

@@ -16,6 +16,12 @@ Query keys (anything else is a TransportConfigError naming the key):
 
 A timeout raises InstrumentTimeout; a partial reply is never returned as data. Every limit is
 measured on ``capillab.clock``: the wall clock on a real bench, simulated time in-process.
+
+No stale replies (docs/design.md section 8, issue 24): a request-reply driver calls
+``check_quiet(command)`` before it sends a query. Whatever has arrived by then was not asked
+for (a duplicated reply, a reply that came after its timeout, a second line): it is a
+StaleReply naming the instrument, the command about to be sent and the bytes, never the next
+answer. A stop path, which must go out whatever happened before, calls ``flush()`` instead.
 """
 from __future__ import annotations
 
@@ -26,7 +32,7 @@ from urllib.parse import parse_qsl, urlparse
 
 from capillab import clock, loopback
 
-from .errors import ConnectionFailed, InstrumentTimeout
+from .errors import ConnectionFailed, InstrumentTimeout, StaleReply
 
 
 class TransportConfigError(ValueError):
@@ -43,6 +49,7 @@ class Transport(Protocol):
                    overall: float | None = None, on_data=None) -> bytes: ...
     def read_exact(self, n: int) -> bytes: ...
     def flush(self) -> None: ...
+    def check_quiet(self, command: bytes | None = None) -> None: ...
     def close(self) -> None: ...
 
 
@@ -138,6 +145,19 @@ class _Buffered:
             if not chunk:
                 break
 
+    def _arrived(self) -> bytes:
+        """What has arrived and not been read, without waiting (each transport its own way)."""
+        return b""
+
+    def check_quiet(self, command: bytes | None = None) -> None:
+        """Before a query: nothing may be waiting. Bytes that arrived unasked raise StaleReply
+        (instrument, the ``command`` about to be sent, the bytes) and are discarded."""
+        waiting = bytes(self._buf) + self._arrived()
+        if waiting:
+            self._buf.clear()
+            raise StaleReply(self.name, f"{len(waiting)} unasked bytes waiting on the link before "
+                             "the query (a duplicated, late or stale reply)", command, _excerpt(waiting))
+
 
 def _limits(name: str, timeout: float, idle_timeout: float | None) -> tuple[float, float]:
     """Check the overall and idle limits (s); an unset idle limit equals the overall one."""
@@ -192,6 +212,20 @@ class TcpTransport(_Buffered):
             raise ConnectionFailed(self.name, "connection closed by the instrument",
                                    self.last_command, bytes(self._buf))
         return chunk
+
+    def _arrived(self) -> bytes:
+        import select
+
+        out = bytearray()
+        try:
+            while select.select([self._sock], [], [], 0)[0]:
+                chunk = self._sock.recv(65536)
+                if not chunk:          # closed: the next read says so
+                    break
+                out += chunk
+        except OSError:
+            pass
+        return bytes(out)
 
     def close(self) -> None:
         try:
@@ -250,6 +284,15 @@ class SerialTransport(_Buffered):
             if chunk:
                 return chunk
 
+    def _arrived(self) -> bytes:
+        import serial
+
+        try:
+            n = self._port.in_waiting
+            return self._port.read(n) if n else b""
+        except (serial.SerialException, OSError):
+            return b""            # a lost port: the query that follows says so
+
     def close(self) -> None:
         self._port.close()
 
@@ -286,9 +329,18 @@ class LoopbackTransport(_Buffered):
         """Discard what has arrived by now (nothing is in flight on an in-process link but
         what the clock has not reached)."""
         self._buf.clear()
-        while (chunk := self._recv(clock.now())) is not None:
-            if not chunk:
-                break
+        self._arrived()
+
+    def _arrived(self) -> bytes:
+        """What has arrived by ``clock.now()``: a duplicate sent right behind its reply counts,
+        a reply still on its way does not."""
+        out = bytearray()
+        try:
+            while chunk := self._link.read(clock.now()):
+                out += chunk
+        except loopback.LinkClosed:
+            pass                     # the query that follows says so
+        return bytes(out)
 
     def close(self) -> None:
         self._link.close()
@@ -330,6 +382,13 @@ class VisaTransport(_Buffered):
                     continue
                 raise ConnectionFailed(self.name, f"VISA read failed: {exc}", self.last_command) from None
         return None
+
+    def _arrived(self) -> bytes:
+        try:
+            n = self._res.bytes_in_buffer
+            return self._res.read_bytes(n, break_on_termchar=False) if n else b""
+        except Exception:   # not every pyvisa session can say what is buffered: no check there
+            return b""
 
     def close(self) -> None:
         self._res.close()

@@ -14,6 +14,8 @@ A fault spec is ``KIND[@TRIGGER]``; the trigger is a comma-separated list of opt
 ``by=D``         the delay of ``delay`` (default 2 s) and ``slow`` (default uniform 50-200 ms)
                  and the bounded wait of an in-process ``stall`` (default: the caller's timeout,
                  1 s for a camera)
+``keep=N``       ``truncate`` only: keep the first N bytes of the reply and nothing else (no
+                 terminator: ``keep=-1`` is the reply cut at its terminator)
 ==============  =================================================================================
 
 Kinds, at the wire (server.py wraps every served instrument's replies):
@@ -32,7 +34,14 @@ Kinds, at the wire (server.py wraps every served instrument's replies):
   values, e.g. Rohde & Schwarz SMC100A help, "Special Numeric Values"; Keysight's power-supply
   blog "When is a number not a number?", 2015, on 9.9E37 / 9.91E37), used for PI too, which has
   no such token;
-- ``slow``: the reply is sent ``by`` later than usual (default uniform 50-200 ms, seeded).
+- ``slow``: the reply is sent ``by`` later than usual (default uniform 50-200 ms, seeded);
+- ``truncate``: the reply is cut short. By default it is cut at the decimal point of its first
+  number and its terminator (last byte) is put back, so it still parses, with another value:
+  the C-863's ``1=5.3328912\n`` becomes ``1=5\n`` (the case an external byte proxy found,
+  issue 24). With ``keep=N`` only the first N bytes are sent (``keep=-1``: all but the
+  terminator, a reply cut at its terminator);
+- ``duplicate``: the reply is sent twice, back to back (a repeated line on the wire; every later
+  reply would be one behind if the driver took the copy for the next answer, issue 24).
 
 A fault is eligible for a request only if it can act on it: ``drop``/``delay``/``slow``/
 ``garble`` need a non-empty reply, ``nan``/``out-of-range`` a reply with a number, ``close``/
@@ -66,10 +75,11 @@ from capillab import clock as _clock
 
 log = logging.getLogger("capillab.simulators.faults")
 
-KINDS = ("drop", "garble", "delay", "close", "stall", "nan", "out-of-range", "slow")
-_NEEDS_REPLY = {"drop", "garble", "delay", "slow"}
-_NEEDS_NUMBER = {"nan", "out-of-range"}
-_OPTIONS = ("after=", "since=", "by=", "repeat", "once")
+KINDS = ("drop", "garble", "delay", "close", "stall", "nan", "out-of-range", "slow", "truncate",
+         "duplicate")
+_NEEDS_REPLY = {"drop", "garble", "delay", "slow", "duplicate"}
+_NEEDS_NUMBER = {"nan", "out-of-range", "truncate"}
+_OPTIONS = ("after=", "since=", "by=", "keep=", "repeat", "once")
 _DURATION = re.compile(r"^(\d+(?:\.\d*)?|\.\d+)(ms|s)$")
 _COUNT = re.compile(r"^\d+$")
 VALUE = re.compile(rb"(?<![A-Za-z0-9_.])[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?(?![\w.=])")
@@ -99,6 +109,7 @@ class FaultSpec:
     repeat: bool = False
     since: str = "start"
     by: float | None = None
+    keep: int | None = None
 
     def matches(self, request: str) -> bool:
         return self.pattern is None or re.search(self.pattern, request) is not None
@@ -135,6 +146,11 @@ def parse_fault(spec: str) -> FaultSpec:
             if value not in ("start", "request"):
                 raise ValueError(f"fault spec {spec!r}: since= takes start or request, got {value!r}")
             opts["since"] = value
+        elif item.startswith("keep="):
+            value = item[len("keep="):]
+            if not re.fullmatch(r"-?\d+", value):
+                raise ValueError(f"fault spec {spec!r}: keep= takes a whole number of bytes, got {value!r}")
+            opts["keep"] = int(value)
         elif item.startswith("by="):
             opts["by"] = _duration(item[len("by="):], spec)
         elif item.startswith("after="):
@@ -153,9 +169,11 @@ def parse_fault(spec: str) -> FaultSpec:
                 opts["after_s"] = _duration(when, spec)
         else:
             raise ValueError(f"fault spec {spec!r}: unknown option {item!r} "
-                             "(after=Ns, after=N[:REGEX], since=start|request, by=D, repeat, once)")
+                             "(after=Ns, after=N[:REGEX], since=start|request, by=D, keep=N, repeat, once)")
     if "by" in opts and kind not in ("delay", "slow", "stall"):
         raise ValueError(f"fault spec {spec!r}: by= applies to delay, slow and stall only")
+    if "keep" in opts and kind != "truncate":
+        raise ValueError(f"fault spec {spec!r}: keep= applies to truncate only")
     return FaultSpec(**opts)
 
 
@@ -305,6 +323,10 @@ class FaultInjector:
                     action.reply = VALUE.sub(b"nan", current)
                 elif kind == "out-of-range":
                     action.reply = out_of_range(current, self.out_of_range)
+                elif kind == "truncate":
+                    action.reply = truncate(current, a.spec.keep)
+                elif kind == "duplicate":
+                    action.reply = current + current
                 elif kind in ("delay", "slow"):
                     d = a.spec.by if a.spec.by is not None else (
                         DEFAULT_DELAY if kind == "delay" else self._rng.uniform(*SLOW_RANGE))
@@ -365,6 +387,22 @@ def garble(reply: bytes) -> bytes:
     if VALUE.search(reply):
         return VALUE.sub(lambda m: _last_digit(m.group()), reply)
     return b"?" + reply[1:]
+
+
+def truncate(reply: bytes, keep: int | None = None) -> bytes:
+    """Cut a reply short: at the decimal point of its first number, the terminator (the last
+    byte) put back (``1=5.3328912\\n`` -> ``1=5\\n``: still a number, another value); with
+    ``keep`` the first ``keep`` bytes only (negative: all but the last ``-keep``)."""
+    if keep is not None:
+        return reply[:keep]
+    m = VALUE.search(reply)
+    if m is None:
+        return reply[:-1]
+    number = m.group()
+    cut = number.find(b".")
+    if cut < 0:          # no decimals: drop the last digit instead
+        cut = max(1, len(number) - 1)
+    return reply[:m.start()] + number[:cut] + reply[-1:]
 
 
 def out_of_range(reply: bytes, tokens=DEFAULT_OUT_OF_RANGE) -> bytes:

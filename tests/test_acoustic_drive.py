@@ -66,7 +66,7 @@ def test_the_protocols_generator_sequence_on_the_wire():
         *_readback("+3.9600000000000E+04", "+2.0000000000000E+00", b"1"),
         (b"VOLT:UNIT VPP\n", b""), NOERR, (b"VOLT 2.048\n", b""), NOERR,
         *_readback("+3.9600000000000E+04", "+2.0480000000000E+00", b"1"),
-        (b"OUTP OFF\n", b""), NOERR,
+        (b"OUTP OFF\n", b""), NOERR, (b"OUTP?\n", b"0\n"),     # the stop, read back (issue 24)
     ])
     gen = FunctionGenerator(t, name="fgen")
     assert isinstance(gen, Waveform) and isinstance(gen, WaveformState) and isinstance(gen, Stoppable)

@@ -10,6 +10,9 @@ from capillab.analysis.runfile import read_run
 from capillab.daq.fault_drill import drill
 
 KINDS = ["drop", "garble", "delay", "close", "stall", "nan", "nan-repeat", "out-of-range", "slow"]
+#: wire-only kinds (issue 24): a reply cut short (parseable, another value), cut at its
+#: terminator, and sent twice; the in-process camera and input card have no bytes to cut
+WIRE_KINDS = ["truncate", "truncate-terminator", "duplicate"]
 #: faults after which completing is right: a late reply within its timeout, and a dropped or
 #: late camera frame (the next frame is used; the camera is not on a motion path).
 #: docs/faults.md says why for each.
@@ -24,6 +27,8 @@ def _spec(kind: str, after: str) -> str:
         return f"nan@after={after},repeat"
     if kind == "slow":
         return f"slow@after={after},by=150ms"     # one reply late, within every timeout
+    if kind == "truncate-terminator":
+        return f"truncate@after={after},keep=-1"
     return f"{kind}@after={after}"
 
 
@@ -41,7 +46,7 @@ def _first_failure_time(run) -> float:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("kind", KINDS + WIRE_KINDS)
 @pytest.mark.parametrize("inst", ["stage", "beam_sensor"])
 def test_pull_off_fault(inst, kind, tmp_path):
     # at 1.6 s from serving the first approach is under way (the stage is moving down)
@@ -87,8 +92,8 @@ HARMONIC = {"frequencies": "20,50,100", "cycles": "5", "min_duration": "0.3", "s
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kind", KINDS)
-@pytest.mark.parametrize("inst", ["fgen", "daq", "camera"])
+@pytest.mark.parametrize("inst, kind", [(i, k) for i in ["fgen", "daq", "camera"] for k in KINDS]
+                         + [("fgen", k) for k in WIRE_KINDS])
 def test_harmonic_fault(inst, kind, tmp_path):
     # on the simulated clock the sweep's frequencies start at 0.05, 0.37 and 0.68 s, each with a
     # frame: a fault from 0.8 s hits the last frequency's acquisition, one from 0.3 s its frame

@@ -26,7 +26,7 @@ def test_fgen_transcript():
         (b"VOLT:OFFS?\n", b"+5.0000000000000E-01\n"), (b"OUTP?\n", b"1\n"),
         (b"OUTP:LOAD INF\n", b""), NOERR, (b"OUTP:LOAD?\n", b"+9.9E+37\n"),
         (b"OUTP:LOAD 50\n", b""), NOERR, (b"OUTP:LOAD?\n", b"+5.0000000000000E+01\n"),
-        (b"OUTP OFF\n", b""), NOERR,
+        (b"OUTP OFF\n", b""), NOERR, (b"OUTP?\n", b"0\n"),     # the stop, read back (issue 24)
     ])
     g = FunctionGenerator(t)
     assert g.idn().startswith("Agilent")

@@ -2,7 +2,7 @@
 the bytes of the manual. A reply of TIMEOUT makes the next read time out."""
 from __future__ import annotations
 
-from capillab.drivers.errors import InstrumentTimeout
+from capillab.drivers.errors import InstrumentTimeout, StaleReply
 
 TIMEOUT = object()
 
@@ -49,6 +49,12 @@ class ScriptedTransport:
 
     def flush(self) -> None:
         self._pending = b""
+
+    def check_quiet(self, command=None) -> None:
+        """As the real transports: reply bytes left unread before a query are a StaleReply."""
+        if self._pending:
+            waiting, self._pending = self._pending, b""
+            raise StaleReply(self.name, f"{len(waiting)} unasked bytes waiting", command, waiting)
 
     def close(self) -> None:
         self.closed = True
