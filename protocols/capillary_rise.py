@@ -24,7 +24,7 @@ from capillab.daq.settings import Setting
 from capillab.drivers.interfaces import Camera, Positioner
 
 from .base import Protocol, camera_frame_size
-from .motion import prepare_stage, wait_on_target
+from .motion import approach_until, prepare_stage, wait_on_target
 
 
 class CapillaryRise(Protocol):
@@ -42,6 +42,8 @@ class CapillaryRise(Protocol):
         "pixel_size": Setting(0.0, "m", ge=0, help="m/px (0: the camera's calibration)"),
         "reference_frames": Setting(5, kind=int, ge=1, help="frames of the tube above the bath"),
         "max_sample_gap": Setting(0.3, "s", gt=0, help="longest silence of the camera while the stage moves"),
+        "max_blind_travel": Setting(50e-6, "m", gt=0, le=1e-3, help="the approach never runs more than "
+                                    "this past the last position read (protocols/motion.py)"),
     }
     STREAMS = {"apex_height": "m", "stage_position": "m"}
     SOURCES = {"apex_height": "camera", "stage_position": "stage"}
@@ -85,10 +87,7 @@ class CapillaryRise(Protocol):
         wait_on_target(ctx, stage)
         geom, bath, pixel = self._reference(ctx, cam)
         ctx.event(EventKind.APPROACH, detail=f"to {s['approach_limit']:.6g} m", value=s["approach_speed"], units="m/s")
-        stage.set_velocity(s["approach_speed"])
-        stage.move_to(s["approach_limit"])
-        with ctx.motion("apex_height"):
-            t_contact = self._approach(ctx, cam, stage, geom, bath, pixel)
+        t_contact = self._approach(ctx, cam, stage, geom, bath, pixel)
         ctx.event(EventKind.RECORD, detail="rise", t=t_contact)
         self._rise(ctx, cam, geom, bath, pixel, t_contact)
         ctx.event(EventKind.RECORD_END)
@@ -120,29 +119,30 @@ class CapillaryRise(Protocol):
         return h
 
     def _approach(self, ctx, cam, stage, geom, bath, pixel) -> float:
-        threshold = self.s["contact_px"] * pixel
-        i = 0
-        arrived = None          # when the stage was first seen at the limit (time.monotonic)
-        while True:
-            ctx.checkpoint()
+        """Down in bounded segments (protocols/motion.approach_until) until a frame shows the
+        liquid in the bore; the contact position is read once the halt is confirmed."""
+        s = self.s
+        threshold = s["contact_px"] * pixel
+
+        def crossed():
             f = cam.grab()
-            if self._height(ctx, f, geom, bath, pixel) > threshold:
-                stage.halt()
-                t = ctx.run_time(f.timestamp)
-                ctx.event(EventKind.CONTACT, detail="liquid in the bore", t=t, value=stage.position(), units="m")
-                return t
-            # The frames are read from the camera's memory: a reader slower than the frame
-            # rate (a loaded host) looks at frames older than the stage's state. The stage
-            # stops by itself at the limit, so "no contact" is decided only on a frame exposed
-            # after the stage was seen there.
-            if arrived is not None and f.timestamp >= arrived:
-                raise RunFailed(f"no contact with the bath down to {self.s['approach_limit']:.6g} m "
+            return f if self._height(ctx, f, geom, bath, pixel) > threshold else None
+
+        frame, p = approach_until(ctx, stage, s["approach_limit"], s["approach_speed"],
+                                  s["max_blind_travel"], crossed, ("apex_height", "stage_position"))
+        if frame is None:
+            # The frames are read from the camera's memory: "no contact" is decided only on a
+            # frame exposed after the stage was seen at the limit.
+            arrived = clock.now()
+            while (f := cam.grab()).timestamp < arrived:
+                ctx.checkpoint()
+            if self._height(ctx, f, geom, bath, pixel) <= threshold:
+                raise RunFailed(f"no contact with the bath down to {s['approach_limit']:.6g} m "
                                 f"({ctx.instruments.describe('camera')} saw no liquid rise in the tube)")
-            i += 1
-            if i % 10 == 0 and arrived is None:
-                ctx.record("stage_position", ctx.clock(), stage.position())
-                if stage.on_target():
-                    arrived = clock.now()
+            frame = f
+        t = ctx.run_time(frame.timestamp)
+        ctx.event(EventKind.CONTACT, detail="liquid in the bore", t=t, value=p, units="m")
+        return t
 
     def _rise(self, ctx, cam, geom, bath, pixel, t_contact) -> None:
         s = self.s

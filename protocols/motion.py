@@ -115,3 +115,70 @@ class BoundedMove:
     def done(self) -> bool:
         """The last segment is commanded and the stage is on target."""
         return self.final and self.stage.on_target()
+
+
+def stopped_position(ctx, stage: Positioner, timeout: float = 2.0, poll: float = 0.01,
+                     tolerance: float = 0.1e-6) -> float:
+    """After a halt: the position once the stop is confirmed (issue 24 item 5), i.e. two
+    readings ``poll`` s apart within ``tolerance``; the stage that keeps moving for ``timeout``
+    s is a RunFailed naming it. A contact position read before the stage is at rest would be
+    short by the braking distance."""
+    from capillab.daq.errors import RunFailed
+
+    end = clock.now() + timeout
+    with ctx.reading("stage"):
+        last = stage.position()
+    while True:
+        clock.sleep(poll)
+        with ctx.reading("stage"):
+            p = stage.position()
+        if abs(p - last) <= tolerance:
+            return p
+        if clock.now() > end:
+            raise RunFailed(f"{ctx.instruments.describe('stage')}: stop not confirmed: still moving "
+                            f"({p:.7g} m) {timeout:g} s after the halt")
+        last = p
+
+
+def approach_until(ctx, stage: Positioner, target: float, velocity: float, blind: float, crossed,
+                   streams: tuple[str, ...], position_stream: str | None = "stage_position",
+                   timeout: float | None = None):
+    """Approach ``target`` at ``velocity`` in BoundedMove segments until ``crossed()`` (the
+    protocol's own reading, which records its sample and returns a truthy value when the
+    threshold is passed) says so; then halt and read the stopped position.
+
+    The one "approach until a threshold, then stop" of every protocol that approaches (issue
+    24): every loop reads the stage (recorded on ``position_stream``), which extends the
+    segment; the watchdog guards ``streams``; ``timeout`` (default: twice the travel time plus
+    5 s) bounds the whole approach. Returns ``(hit, position)`` with ``hit`` what ``crossed``
+    returned, or ``(None, position)`` when the target was reached without a crossing."""
+    from capillab.daq.errors import RunFailed
+
+    with ctx.reading("stage"):
+        start = stage.position()
+    if timeout is None:
+        timeout = 2 * abs(target - start) / velocity + 5.0
+    end = clock.now() + timeout
+    move = BoundedMove(stage, target, velocity, blind)
+    with ctx.motion(*streams):
+        with ctx.reading("stage"):
+            move.start(start)
+        while True:
+            ctx.checkpoint()
+            hit = crossed()
+            if hit:
+                with ctx.reading("stage"):
+                    stage.halt()
+                break
+            with ctx.reading("stage"):
+                p = stage.position()
+                if position_stream:
+                    ctx.record(position_stream, ctx.clock(), p)
+                move.advance(p)
+                if move.done():
+                    return None, p
+            if clock.now() > end:
+                stage.halt()
+                raise RunFailed(f"{ctx.instruments.describe('stage')}: approach to {target:.7g} m not "
+                                f"done within {timeout:g} s")
+    return hit, stopped_position(ctx, stage)
