@@ -117,6 +117,7 @@ class LinkedInput:
 
     def __init__(self, link: _Link):
         self.link, self.name = link, link.name
+        self.channels = tuple(self.identity().get("channels") or ())
 
     def start(self, rate: float, block_size: int) -> None:
         self.link.request(f"START {float(rate)!r} {int(block_size)}")
