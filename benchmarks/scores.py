@@ -1,0 +1,268 @@
+"""How honest the reported uncertainties are: z = (reported - truth) / std on the simulated benches.
+
+    python benchmarks/scores.py                         # every scored protocol, seeds 1-5
+    python benchmarks/scores.py -p pull-off -p harmonic --seeds 1-3
+    python benchmarks/scores.py --set pull-off:cycles=1 # light settings for one protocol
+    python benchmarks/scores.py --all-rows              # print every row, not only the bad ones
+
+Each protocol runs on its in-process simulated bench (simulated clock) through the session API
+(``RunRequest(..., sim=True, seed=N)``); the world draws its imperfect parts from the seed and
+records its truth in the run file (``simulation_truth``). For every result that has a drawn
+truth, ``z = (value - truth) / std`` with ``std`` the result's own reported standard uncertainty.
+A result is *bad* when |z| > 3 or when it has no std (missing, zero or not finite). The summary
+counts them per protocol and in all. Exit 1 if nothing was measured or a run failed.
+
+Which result is scored against which truth is the table ``SCORES`` below (result key, std key,
+a function of (truth, result) giving the truth: a number, or a list aligned with a list result).
+"""
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Score:
+    result: str                      # key in the analysis result (a number or a list)
+    std: str | None                  # key of its std (same shape); None: the result has none
+    truth: Callable                  # (truth, result) -> number or list aligned with the result
+
+
+def part(name: str):
+    return lambda t, r: t["parts"][name]["true"]
+
+
+def key(name: str):
+    return lambda t, r: t[name]
+
+
+def _pulloff_cycles(field: str):
+    return lambda t, r: [c[field] for c in t["cycles"]][: len(r.get("pull_off_force", []))]
+
+
+def _pulloff_volume(t, r):
+    """The mean of the world's volume over each cycle's wet frames (what the analysis averages)."""
+    wet = [f for f in t.get("camera_frames", []) if f.get("view") == "wet" and "volume" in f]
+    out, i = [], 0
+    for n in r.get("image_frames", []):
+        chunk = wet[i:i + int(n)]
+        i += int(n)
+        out.append(sum(f["volume"] for f in chunk) / len(chunk) if chunk else math.nan)
+    return out
+
+
+def _afm_force(t, r):
+    """The world's force law F(RH) at each step's measured humidity (linear interpolation)."""
+    import numpy as np
+
+    law = t["force_law"]
+    return list(np.interp(r["humidity"], law["humidity"], law["pull_off_force"]))
+
+
+SCORES: dict[str, list[Score]] = {
+    "pull-off": [
+        Score("pull_off_force", "pull_off_force_std_per_cycle", _pulloff_cycles("pull_off_force")),
+        Score("rupture_distance", "rupture_distance_std", _pulloff_cycles("rupture_gap")),
+        Score("volume", "volume_std", _pulloff_volume),
+        Score("receding_angle_top", "receding_angle_top_std", lambda t, r: [t["theta_receding_deg"][0]] * len(r["receding_angle_top"])),
+        Score("receding_angle_bottom", "receding_angle_bottom_std", lambda t, r: [t["theta_receding_deg"][1]] * len(r["receding_angle_bottom"])),
+    ],
+    "calibrate-beam": [Score("stiffness", "stiffness_std", key("beam_stiffness"))],
+    "harmonic": [
+        Score("stiffness", "stiffness_std", key("stiffness")),
+        Score("damping", "damping_std", key("damping")),
+        Score("mass", "mass_std", key("mass")),
+        Score("image_gap", "image_gap_std", key("gap")),
+        Score("image_volume", "image_volume_std", key("volume")),
+        *(Score(f"image_contact_angle_{s}", f"image_contact_angle_{s}_std", key("camera_contact_angle"))
+          for s in ("top_left", "top_right", "bottom_left", "bottom_right")),
+    ],
+    "lateral-static": [Score("lateral_stiffness", "lateral_stiffness_std", key("lateral_stiffness"))],
+    "lateral-dynamic": [Score("tau_c", "tau_c_std", key("tau_c"))],
+    "calibrate-shuttle": [
+        Score("stiffness", "stiffness_std", key("shuttle_stiffness")),
+        Score("stiffness_resonance", "stiffness_resonance_std", key("shuttle_stiffness")),
+        Score("stiffness_force", "stiffness_force_std", key("shuttle_stiffness")),
+        Score("sensor_scale", "sensor_scale_std", part("shuttle_sensor_scale")),
+    ],
+    "calibrate-camera": [Score("pixel_size", "pixel_size_std", key("pixel_size"))],
+    "calibrate-displacement-sensor": [Score("scale", "scale_std", part("shift_sensor_scale"))],
+    "afm-pull-off": [
+        Score("pull_off_force", "pull_off_force_std", _afm_force),
+        Score("cantilever_stiffness", "cantilever_stiffness_std", key("stiffness")),
+        Score("deflection_sensitivity", "deflection_sensitivity_std", key("sensitivity")),
+    ],
+    "calibrate-lever": [
+        Score("cantilever_stiffness", "cantilever_stiffness_std", key("stiffness")),
+        Score("deflection_sensitivity", "deflection_sensitivity_std", key("sensitivity")),
+    ],
+    "acoustic-wire": [
+        Score("acoustic_pressure", "acoustic_pressure_std", key("pressure_amplitude")),
+        Score("fitted_force_amplitude", "fitted_force_amplitude_std", key("force_amplitude")),
+        Score("stable_positions", "stable_positions_std", key("stable_positions")),
+    ],
+    "capillary-rise": [
+        Score("static_angle", "static_angle_std", key("theta_s_deg")),
+        Score("equilibrium_height", "equilibrium_height_std", key("jurin_height")),
+    ],
+    "calibrate-force-sensor": [
+        Score("resonance", "resonance_std", part("ft_resonance")),
+        Score("damping_ratio", "damping_ratio_std", part("ft_damping_ratio")),
+        Score("sensitivity", "sensitivity_std", part("ft_sensitivity")),
+    ],
+    "calibrate-flexure": [
+        Score(k, f"{k}_std", key(k)) for k in
+        ("stiffness_z", "stiffness_x", "hysteresis_z", "hysteresis_x", "cross_talk_zx", "cross_talk_xz")
+    ],
+    "shock-absorber": [
+        Score(k, f"{k}_std", key(k)) for k in
+        ("threshold_force_axial", "stiffness_axial", "hysteresis_axial",
+         "threshold_force_radial", "stiffness_radial", "hysteresis_radial")
+    ],
+    "contact-angle-hysteresis": [
+        Score(k, f"{k}_std", key(k)) for k in ("advancing_angle", "receding_angle", "hysteresis")
+    ],
+    "gripper-feeding": [Score("bond_number", "bond_number_std", key("bond_number"))],
+}
+
+
+def _get(d: dict, k: str | None):
+    return None if k is None else d.get(k)
+
+
+def score_run(protocol: str, result: dict, truth: dict) -> list[dict]:
+    """The rows (protocol, result, index, value, truth, std, z) of one analysed run."""
+    rows = []
+    for s in SCORES.get(protocol, []):
+        value = result.get(s.result)
+        if value is None:
+            continue
+        try:
+            want = s.truth(truth, result)
+        except (KeyError, TypeError, IndexError):
+            continue
+        std = _get(result, s.std)
+        if s.std and std is None and f"{s.result}_resolution" in result:
+            std = None                       # a resolution alone is not a std: reported as missing
+        values = value if isinstance(value, list) else [value]
+        wants = want if isinstance(want, list) else [want] * len(values)
+        stds = std if isinstance(std, list) else [std] * len(values)
+        for i, (v, w, e) in enumerate(zip(values, wants, stds)):
+            if not isinstance(v, (int, float)) or not isinstance(w, (int, float)) or not math.isfinite(w):
+                continue
+            ok_std = isinstance(e, (int, float)) and math.isfinite(e) and e > 0
+            z = (v - w) / e if ok_std else math.nan
+            rows.append({"protocol": protocol, "result": s.result + (f"[{i}]" if isinstance(value, list) else ""),
+                         "value": float(v), "truth": float(w), "std": float(e) if ok_std else math.nan, "z": z})
+    return rows
+
+
+def run_one(protocol: str, seed: int, out_dir: str, overrides: dict) -> tuple[list[dict], str]:
+    """Run and analyse one protocol with one seed; (rows, problem or '')."""
+    import json
+
+    import h5py
+
+    from capillab.daq.output import clean
+    from capillab.daq.session import RunRequest, run_session
+
+    from capillab.daq.errors import ConfigError
+
+    try:
+        outcome = run_session(RunRequest(protocol, sim=True, seed=seed, out_dir=out_dir, assume_yes=True,
+                                         overrides=overrides))
+    except ConfigError as exc:
+        return [], f"not run: {str(exc)[:100]}"
+    if outcome.status != "completed":
+        return [], f"run {outcome.status}: {outcome.reason[:100]}"
+    if outcome.analysis_error:
+        return [], f"analysis: {outcome.analysis_error[:100]}"
+    with h5py.File(outcome.run_file, "r") as f:
+        raw = f.attrs.get("simulation_truth")
+    if raw is None:
+        return [], "no simulation_truth in the run file"
+    truth = json.loads(raw)
+    rows = score_run(protocol, clean(outcome.analysis), truth)
+    for r in rows:
+        r["seed"] = seed
+    return rows, ""
+
+
+def parse_seeds(text: str) -> list[int]:
+    out = []
+    for piece in text.split(","):
+        a, _, b = piece.partition("-")
+        out.extend(range(int(a), int(b) + 1) if b else [int(a)])
+    return out
+
+
+def parse_sets(items: list[str]) -> dict[str, dict]:
+    from capillab.daq.settings import parse_set_options
+
+    per: dict[str, list[str]] = {}
+    for item in items:
+        proto, _, kv = item.partition(":")
+        per.setdefault(proto, []).append(kv)
+    return {p: parse_set_options(kvs) for p, kvs in per.items()}
+
+
+def bad(row: dict) -> bool:
+    return not math.isfinite(row["z"]) or abs(row["z"]) > 3
+
+
+def main(argv=None) -> int:
+    import argparse
+    import logging
+    import tempfile
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("-p", "--protocol", action="append", help="a protocol to score (repeat; default: all)")
+    p.add_argument("--seeds", default="1-5", help="seeds, e.g. 1-5 or 1,3,7 (default 1-5)")
+    p.add_argument("--set", action="append", default=[], metavar="PROTOCOL:KEY=VALUE",
+                   help="a setting for one protocol's runs (repeat)")
+    p.add_argument("--all-rows", action="store_true", help="print every row, not only the bad ones")
+    args = p.parse_args(argv)
+    logging.getLogger("capillab").setLevel(logging.ERROR)
+    protocols = args.protocol or list(SCORES)
+    unknown = [x for x in protocols if x not in SCORES]
+    if unknown:
+        p.error(f"no scores for {', '.join(unknown)} (scored: {', '.join(SCORES)})")
+    seeds = parse_seeds(args.seeds)
+    sets = parse_sets(args.set)
+    rows: list[dict] = []
+    problems: list[str] = []
+    with tempfile.TemporaryDirectory() as out:
+        for proto in protocols:
+            for seed in seeds:
+                r, problem = run_one(proto, seed, out, sets.get(proto, {}))
+                if problem:
+                    problems.append(f"{proto} seed {seed}: {problem}")
+                rows.extend(r)
+    print(f"{'protocol':26s} {'result':34s} {'seed':>4s} {'value':>13s} {'truth':>13s} {'std':>11s} {'z':>9s}")
+    for r in rows:
+        if args.all_rows or bad(r):
+            print(f"{r['protocol']:26s} {r['result']:34s} {r['seed']:4d} {r['value']:13.6g} {r['truth']:13.6g} "
+                  f"{r['std']:11.3g} {r['z']:9.2f}")
+    print()
+    print(f"{'protocol':26s} {'results':>7s} {'|z|>3':>6s} {'no std':>6s} {'max |z|':>8s}")
+    for proto in protocols:
+        mine = [r for r in rows if r["protocol"] == proto]
+        zs = [abs(r["z"]) for r in mine if math.isfinite(r["z"])]
+        print(f"{proto:26s} {len(mine):7d} {sum(z > 3 for z in zs):6d} "
+              f"{sum(not math.isfinite(r['z']) for r in mine):6d} {max(zs, default=math.nan):8.2f}")
+    n_big = sum(math.isfinite(r["z"]) and abs(r["z"]) > 3 for r in rows)
+    n_none = sum(not math.isfinite(r["z"]) for r in rows)
+    print(f"{'all':26s} {len(rows):7d} {n_big:6d} {n_none:6d}")
+    print(f"bad (|z| > 3 or no std): {n_big + n_none} of {len(rows)}")
+    for problem in problems:
+        print("FAILED:", problem)
+    if not rows:
+        print("nothing measured")
+        return 1
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
