@@ -165,10 +165,9 @@ def run_one(protocol: str, seed: int, out_dir: str, overrides: dict) -> tuple[li
 
     import h5py
 
+    from capillab.daq.errors import ConfigError
     from capillab.daq.output import clean
     from capillab.daq.session import RunRequest, run_session
-
-    from capillab.daq.errors import ConfigError
 
     try:
         outcome = run_session(RunRequest(protocol, sim=True, seed=seed, out_dir=out_dir, assume_yes=True,
