@@ -82,6 +82,18 @@ def measure_frames(run: Run) -> dict:
         # dry reference share its face lines: their gaps agree to 1e-15 m, not to the lines' std)
         own = float(np.median([r.get(k + "_std", 0.0) for r in good]))
         out[f"image_{k}_std"] = max(float(vals.std(ddof=1)) if len(vals) > 1 else 0.0, own)
+    # the gap scales as the pixel size, the volume as its cube: the scale's relative std enters
+    # each as a type B component (analysis/budget.py)
+    from .budget import combine, component, pixel_size_scale, relative
+
+    rel, rel_source = pixel_size_scale(run)
+    for k, power in (("gap", 1.0), ("volume", 3.0)):
+        v = out[f"image_{k}"]
+        comps = [component("frames (spread over the frames, not below a frame's own fit)", "A", v,
+                           out[f"image_{k}_std"], 1.0, "scatter")]
+        if size:
+            comps.append(relative("pixel size", "B", rel, v, rel_source, value=float(size), power=power))
+        out[f"image_{k}_std"], out[f"image_{k}_budget"] = combine(comps)
     out["image_units"] = good[0]["units"]
     return out
 

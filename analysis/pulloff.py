@@ -94,6 +94,8 @@ def analyze_cycles(t, force, deflection, t_pos, position, events,
                     first = np.nonzero(steep >= 0.5 * steep.max())[0][0]
                 jump = int(idx[first])
                 row["rupture_distance"] = float(gap[jump])
+                # the bracket: the bridge held at this sample and had broken by the next one
+                row["rupture_bracket"] = float(abs(pos[jump + 1] - pos[jump])) if jump + 1 < len(pos) else math.nan
             else:
                 row["rupture_distance"] = math.nan
         else:
@@ -135,6 +137,75 @@ def _deflection_at(force, deflection) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return t, f, d
 
 
+#: lost motion of a leadscrew stage between its motor encoder and its platform on the reversal
+#: from approach to retract: 2 um for the M-126 on a C-863 (assumed: no datasheet figure found;
+#: simulators/bench.py SCREW_BACKLASH); none for a piezo flexure stage measured on its platform
+SCREW_BACKLASH = {"C-863": 2e-6}
+
+
+def rupture_budgets(run, cycles: list[dict]) -> dict:
+    """Each cycle's rupture-distance std and budget: the sampling bracket (the rupture lies
+    between the last bridged and the first broken sample: one-sided rectangular, std
+    bracket/sqrt(3) about the last bridged one) and the stage's lost motion on the reversal
+    (rectangular, half-width the backlash: the bench file's ``backlash`` on the stage, else the
+    model's figure). A bracket wider than the run's ``max_blind_travel`` is flagged."""
+    from .budget import bench_instrument, combine, component
+
+    stage = bench_instrument(run, "stage")
+    if isinstance(stage.get("backlash"), (int, float)):
+        backlash, b_source = float(stage["backlash"]), "bench file [instruments.stage] backlash"
+    else:
+        model = str(stage.get("model", ""))
+        backlash = SCREW_BACKLASH.get(model, 0.0)
+        b_source = (f"{model} leadscrew backlash {backlash * 1e6:g} um (assumed, no datasheet figure)"
+                    if backlash else f"{model or 'stage'}: no backlash (sensor on the platform)")
+    blind = float((run.meta("settings", {}) or {}).get("max_blind_travel", math.inf) or math.inf)
+    stds, budgets, flags = [], [], []
+    for c in cycles:
+        d, b = c["rupture_distance"], c.get("rupture_bracket", math.nan)
+        if not math.isfinite(d):
+            stds.append(math.nan)
+            budgets.append([])
+            continue
+        comps = [component("sampling bracket (last bridged to first broken sample)", "B", b,
+                           b / math.sqrt(3.0) if math.isfinite(b) else 0.0, 1.0, "sampling")]
+        if backlash:
+            comps.append(component("stage lost motion on the reversal", "B", backlash, backlash / math.sqrt(3.0),
+                                   1.0, b_source))
+        std, comps = combine(comps)
+        stds.append(std)
+        budgets.append(comps)
+        if math.isfinite(b) and b > blind:
+            flags.append(f"cycle {c['cycle']}: rupture bracket {b * 1e6:.1f} um wider than max_blind_travel")
+    out = {"rupture_distance_std": stds, "rupture_distance_budget": budgets}
+    if flags:
+        out["rupture_flags"] = flags
+    return out
+
+
+def force_budgets(run, cycles: list[dict]) -> dict:
+    """Each cycle's pull-off force std and budget: the beam stiffness (F = k x deflection: its
+    relative std from the force instrument's ``stiffness_std``, a calibrate-beam file's or the
+    bench file's tolerance) and the sampled peak's resolution (the peak lies within the force
+    change to the next sample: rectangular, std resolution/sqrt(3))."""
+    from .budget import combine, component
+
+    beam = (run.meta("instruments", {}) or {}).get("force", {}) or {}
+    k, k_std = float(beam.get("stiffness", math.nan) or math.nan), float(beam.get("stiffness_std", 0.0) or 0.0)
+    source = str(beam.get("calibration") or "bench file [instruments.force] stiffness_std")
+    stds, budgets = [], []
+    for c in cycles:
+        f = c["pull_off_force"]
+        comps = [component("peak resolution (force change to the next sample)", "B", c["pull_off_force_resolution"],
+                           c["pull_off_force_resolution"] / math.sqrt(3.0), 1.0, "sampling")]
+        if math.isfinite(k) and k > 0:
+            comps.append(component("beam stiffness", "B", k, k_std, f / k, source))
+        std, comps = combine(comps)
+        stds.append(std)
+        budgets.append(comps)
+    return {"pull_off_force_cycle_std": stds, "pull_off_force_budget": budgets}
+
+
 def analyze_run(run: Run) -> dict:
     s = run.streams
     for name in ("force", "deflection", "stage_position"):
@@ -151,6 +222,8 @@ def analyze_run(run: Run) -> dict:
         "pull_off_force": [c["pull_off_force"] for c in cycles],
         "pull_off_force_resolution": [c["pull_off_force_resolution"] for c in cycles],
         "rupture_distance": [c["rupture_distance"] for c in cycles],
+        **rupture_budgets(run, cycles),
+        **force_budgets(run, cycles),
         "pull_off_separation": [c["pull_off_separation"] for c in cycles],
         "contact_position": [c["contact_position"] for c in cycles],
         "paused_cycles": [c["cycle"] for c in cycles if c["paused"]],
@@ -171,7 +244,7 @@ def analyze_run(run: Run) -> dict:
         result["pull_off_force_mean"] = float(forces.mean())
         result["pull_off_force_std"] = float(forces.std(ddof=1)) if len(forces) > 1 else 0.0
     result["units"] = {**result.get("units", {}), "pull_off_force": "N", "rupture_distance": "m", "pull_off_separation": "m",
-                       "contact_position": "m", "model_pull_off_force": "N",
+                       "contact_position": "m", "model_pull_off_force": "N", "rupture_distance_std": "m", "pull_off_force_cycle_std": "N",
                        "model_rupture_distance": "m", "model_israelachvili_force": "N",
                        "pull_off_force_mean": "N", "pull_off_force_std": "N",
                        "pull_off_force_resolution": "N"}

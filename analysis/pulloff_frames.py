@@ -30,6 +30,7 @@ import math
 import numpy as np
 
 from . import nonpinned
+from .budget import combine, component, pixel_size_scale, relative
 from .errors import ModelError
 from .events import EventKind
 from .liquids import liquid as find_liquid
@@ -156,7 +157,7 @@ def per_cycle(run, cycles: list[int], sample: dict) -> dict:
     keys = ("volume", "volume_std", "receding_angle_top", "receding_angle_top_std", "receding_angle_bottom",
             "receding_angle_bottom_std", "advancing_angle_top", "advancing_angle_bottom")
     out: dict = {k: [] for k in keys}
-    out.update({"model_pull_off_force_per_cycle": [], "model_pull_off_force_per_cycle_std": [], "inputs": [],
+    out.update({"volume_budget": [], "model_pull_off_force_per_cycle": [], "model_pull_off_force_per_cycle_std": [], "inputs": [],
                 "image_frames": [], "image_valid_frames": []})
     flags = set()
     for c in cycles:
@@ -167,6 +168,15 @@ def per_cycle(run, cycles: list[int], sample: dict) -> dict:
             flags.add("the camera has no pixel size: the volume comes from the sample")
         flags.update(f for r in rows if not r.get("valid") for f in r.get("flags", []))
         src = []
+        budget = []
+        if math.isfinite(m["volume"]):
+            # the volume scales as the pixel size cubed: the scale's relative std, three times
+            rel, rel_source = pixel_size_scale(run)
+            budget = [component("frames (spread over the cycle's frames and each frame's edge fit)", "A",
+                                m["volume"], m["volume_std"], 1.0, "scatter"),
+                      relative("pixel size", "B", rel, m["volume"], rel_source,
+                               value=float(rows[0]["pixel_size"]), power=3.0)]
+            m["volume_std"], budget = combine(budget)
         if not math.isfinite(m["volume"]):
             m["volume"], m["volume_std"] = s_volume, 0.0
             src.append("volume: sample")
@@ -176,6 +186,7 @@ def per_cycle(run, cycles: list[int], sample: dict) -> dict:
                 src.append(f"receding angle {face}: sample")
         for k in keys:
             out[k].append(m[k])
+        out["volume_budget"].append(budget)
         out["image_frames"].append(m["frames"])
         out["image_valid_frames"].append(m["valid_frames"])
         out["inputs"].append("camera" if not src else ("sample" if len(src) == 3 else "camera; " + ", ".join(src)))

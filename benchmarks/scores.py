@@ -63,7 +63,7 @@ def _afm_force(t, r):
 
 SCORES: dict[str, list[Score]] = {
     "pull-off": [
-        Score("pull_off_force", "pull_off_force_std_per_cycle", _pulloff_cycles("pull_off_force")),
+        Score("pull_off_force", "pull_off_force_cycle_std", _pulloff_cycles("pull_off_force")),
         Score("rupture_distance", "rupture_distance_std", _pulloff_cycles("rupture_gap")),
         Score("volume", "volume_std", _pulloff_volume),
         Score("receding_angle_top", "receding_angle_top_std", lambda t, r: [t["theta_receding_deg"][0]] * len(r["receding_angle_top"])),

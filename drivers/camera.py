@@ -173,6 +173,8 @@ def _specs():
     class OpenCVConfig(InstrumentConfig):
         source: int | str = 0
         pixel_size: Q("m", gt=0) | None = None
+        pixel_size_tolerance: float | None = None     # relative std (analysis/budget.py)
+        pixel_size_std: Q("m", gt=0) | None = None     # a calibrate-camera file's std
         frame_size: tuple[int, int] | None = None      # (height, width) of the run file's frames
         width: int | None = None
         height: int | None = None
@@ -180,6 +182,8 @@ def _specs():
     class FolderConfig(InstrumentConfig):
         folder: str
         pixel_size: Q("m", gt=0) | None = None
+        pixel_size_tolerance: float | None = None     # relative std (analysis/budget.py)
+        pixel_size_std: Q("m", gt=0) | None = None     # a calibrate-camera file's std
         loop: bool = False
         frame_size: tuple[int, int] | None = None
 

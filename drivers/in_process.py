@@ -16,7 +16,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
-from pydantic import field_validator
+from pydantic import Field, field_validator
 
 from capillab.quantities import Q
 
@@ -46,6 +46,10 @@ class SimulatedAIConfig(_SimulatedConfig):
 
 class SimulatedCameraConfig(_SimulatedConfig):
     pixel_size: Q("m", gt=0) | None = None
+    # the pixel size's standard uncertainty (analysis/budget.py): relative, or absolute from a
+    # calibrate-camera file copied with its pixel size
+    pixel_size_tolerance: float | None = Field(None, ge=0, lt=0.5)
+    pixel_size_std: Q("m", gt=0) | None = None
     frame_size: tuple[int, int] | None = None
 
 

@@ -15,7 +15,7 @@ from capillab.clock import uninstall as uninstall_clock
 
 from .faults import BenchFaults
 from .keyence_sim import KeyenceLKGSim
-from .physics_parts import Parts
+from .physics_parts import SPREADS, Parts
 from .pi_sim import PIGCSSim
 from .server import PtyServer, TcpServer, serve_serial, serve_tcp
 from .world import PullOffWorld, PullOffWorldConfig
@@ -225,7 +225,8 @@ class SimulatedBench(BenchFaults):
                 "fine_stage": {"driver": "pi-gcs2", "model": "E-709", "url": fine.url},
                 "force": {"driver": "cantilever", "sensor": "beam_sensor",
                           "stiffness": world.nominal_beam_stiffness, "sign": 1.0,
-                          "calibration": "nominal stiffness (drawing); calibrate-beam measures it"},
+                          "stiffness_std": SPREADS["beam_stiffness"] * world.nominal_beam_stiffness,
+                          "calibration": "nominal stiffness (drawing, 3 % tolerance); calibrate-beam measures it"},
             },
             "roles": {"force": "force", "stage": "stage", "fine_stage": "fine_stage"},
             "sample": {"gripper": "sphere", "gripper_radius": cfg.sphere_radius,
@@ -258,6 +259,7 @@ class SimulatedBench(BenchFaults):
         world.camera = camera
         bench.in_process["camera"] = camera
         bench.config["instruments"]["camera"] = {"driver": "simulated-camera", "pixel_size": nominal,
+                                                 "pixel_size_tolerance": SPREADS["pixel_size"],
                                                  "frame_size": [camera.height, camera.width]}
         bench.config["roles"]["camera"] = "camera"
         world.truth["pixel_size"] = camera.true_pixel_size
@@ -392,6 +394,7 @@ class SimulatedBench(BenchFaults):
                 "stage": {"driver": "newport-smc100", "url": smc.url,
                           "address": 1},
                 "camera": {"driver": "simulated-camera", "pixel_size": nominal_pixel,
+                           "pixel_size_tolerance": SPREADS["pixel_size"],
                            "frame_size": [camera.height, camera.width]},
                 "daq": {"driver": "simulated-ai", "channels": "mic,base"},
                 "fgen": {"driver": "agilent-33220a", "url": fgen.url},
@@ -431,6 +434,7 @@ class SimulatedBench(BenchFaults):
             "bench": {"name": "capillary-rise", "simulated": True},
             "instruments": {
                 "camera": {"driver": "simulated-camera", "pixel_size": nominal_pixel,
+                           "pixel_size_tolerance": SPREADS["pixel_size"],
                            "frame_size": [camera.height, camera.width]},
                 "tube_stage": {"driver": "pi-gcs2", "model": "C-863", "url": stage.url},
             },
@@ -508,6 +512,7 @@ class SimulatedBench(BenchFaults):
             "bench": {"name": name, "simulated": True},
             "instruments": {
                 "camera": {"driver": "simulated-camera", "pixel_size": nominal_pixel,
+                           "pixel_size_tolerance": SPREADS["pixel_size"],
                            "frame_size": [camera.height, camera.width]},
                 "gripper_stage": {"driver": "pi-gcs2", "model": "C-863", "url": stage.url},
             },
@@ -568,7 +573,8 @@ class SimulatedBench(BenchFaults):
                             profile=camera_profile(world, pixel))
         camera = SimulatedCamera(scene, pixel_size=pixel)
         camera.pixel_size = nominal_pixel         # the lens's nominal scale, not calibrated
-        config["instruments"]["camera"] = {"driver": "simulated-camera", "pixel_size": nominal_pixel}
+        config["instruments"]["camera"] = {"driver": "simulated-camera", "pixel_size": nominal_pixel,
+                                           "pixel_size_tolerance": SPREADS["pixel_size"]}
         config["roles"]["camera"] = "camera"
         world.camera = camera
         bench = cls(world, [server], config, {"daq": ai, "camera": camera})
