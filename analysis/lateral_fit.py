@@ -9,6 +9,7 @@ import numpy as np
 from scipy.optimize import curve_fit
 
 from . import lateral
+from .budget import combine, component, relative
 from .liquids import liquid as find_liquid
 
 
@@ -103,6 +104,41 @@ def _calibration_table(path: str, table: str, key: str) -> float:
     return value
 
 
+def _static_budget(run, fit, k_sh, x, e, shuttle, shuttle_sensor, shift_sensor, sample) -> list[dict]:
+    """k_c = k_sh x / (e - x): the fit's scatter (type A), k_sh (relative sensitivity 1), the
+    shuttle sensor's scale (x/shift + 1 = e/shift) and the shift sensor's (-e/shift)."""
+    k = fit["slope"]
+    comps = [component("line fit (scatter of the static steps)", "A", k, fit["slope_std"], 1.0, "scatter")]
+    if shuttle:
+        k_std, k_src = _calibration_std(shuttle, "shuttle", "stiffness_std"), f"calibration file {shuttle}"
+    elif float((run.meta("settings", {}) or {}).get("shuttle_stiffness") or 0):
+        k_std, k_src = 0.0, "setting shuttle_stiffness (no std given: pass the calibrate-shuttle file)"
+    else:
+        k_std = float(sample.get("shuttle_stiffness_std", 0.0) or 0.0)
+        k_src = "bench file [sample] shuttle_stiffness_std" if k_std else "bench file [sample] (no std given)"
+    comps.append(component("shuttle stiffness k_sh", "B", k_sh, k_std, k / k_sh, k_src))
+    big = np.abs(shift := e - x) > 0
+    ratio = float(np.sum(e[big] * shift[big]) / np.sum(shift[big] ** 2)) if np.any(big) else 1.0   # e/shift
+    for role, path, sens in (("shuttle", shuttle_sensor, ratio), ("shift", shift_sensor, -ratio)):
+        ident = _role_identity(run, role)
+        scale = float(ident.get("scale") or 0.0)
+        if path:
+            std = _calibration_std(path, "displacement_sensor", "scale_std")
+            scale, src = _calibration_table(path, "displacement_sensor", "scale"), f"calibration file {path}"
+        else:
+            std, src = float(ident.get("scale_std") or 0.0), str(ident.get("calibration") or "bench config")
+        if scale > 0:
+            comps.append(relative(f"{role} sensor scale", "B", std / scale, k, src, value=scale, power=sens))
+    return comps
+
+
+def _calibration_std(path: str, table: str, key: str) -> float:
+    import tomllib
+
+    with open(path, "rb") as fh:
+        return float(tomllib.load(fh).get(table, {}).get(key, 0.0))
+
+
 def analyze_static(run, shuttle: str | None = None, shuttle_sensor: str | None = None,
                    shift_sensor: str | None = None) -> dict:
     """The meniscus's lateral stiffness from the static steps. Calibration files (issue 13) may
@@ -110,6 +146,8 @@ def analyze_static(run, shuttle: str | None = None, shuttle_sensor: str | None =
     ``shuttle_sensor`` / ``shift_sensor`` (a [displacement_sensor] scale, from
     calibrate-shuttle or calibrate-displacement-sensor): the recorded x / e are rescaled by the
     calibrated scale over the one the run's driver used."""
+    if shuttle and not shuttle_sensor and _calibration_std(shuttle, "displacement_sensor", "scale") > 0:
+        shuttle_sensor = shuttle        # calibrate-shuttle measures the shuttle sensor's scale too
     s = run.streams
     x_t, x_v, e_v = s["x"].time, s["x"].value, s["e"].value
     steps = []
@@ -137,8 +175,10 @@ def analyze_static(run, shuttle: str | None = None, shuttle_sensor: str | None =
     force = k_sh * x
     shift = e - x
     fit = line_fit(shift, force)
-    out = {"lateral_stiffness": fit["slope"], "lateral_stiffness_std": fit["slope_std"], "r2": fit["r2"],
-           "shuttle_stiffness": k_sh, "shift": shift.tolist(), "force": force.tolist(),
+    budget = _static_budget(run, fit, k_sh, x, e, shuttle, shuttle_sensor, shift_sensor, sample)
+    std, budget = combine(budget)
+    out = {"lateral_stiffness": fit["slope"], "lateral_stiffness_std": std, "lateral_stiffness_budget": budget,
+           "r2": fit["r2"], "shuttle_stiffness": k_sh, "shift": shift.tolist(), "force": force.tolist(),
            "pad_shift": e.tolist(), "status": run.status}
     if sample.get("liquid"):
         liq = find_liquid(sample["liquid"])

@@ -44,6 +44,7 @@ class SampleModel(StrictModel):
     gap: Q("m", gt=0) | None = None
     shuttle_mass: Q("kg", gt=0) | None = None
     shuttle_stiffness: Q("N/m", gt=0) | None = None
+    shuttle_stiffness_std: Q("N/m", ge=0) | None = None      # its tolerance (analysis budgets)
     # acoustic wire technique (analysis/acoustic.py; Lambert 2010, sec. 5.5)
     sphere_radius: Q("m", gt=0) | None = None
     sphere_density: Q("kg/m^3", gt=0) | None = None

@@ -203,6 +203,8 @@ def _specs():
         scale: Q("m/V", gt=0) = 0.3e-3
         offset: Q("m") = 0.0
         model: str = "analog displacement"
+        #: the scale's standard uncertainty (its gain tolerance) until a calibration file gives one
+        scale_std: Q("m/V", ge=0) = 0.0
         #: a calibrate-displacement-sensor (or calibrate-shuttle) result: its
         #: [displacement_sensor] scale (with scale_std) replaces ``scale``
         calibration_file: str | None = None
@@ -228,7 +230,8 @@ def _specs():
 
     def build_disp(model):
         def build(c, name, deps, env):
-            scale, extra = c.scale, {}
+            scale, extra = c.scale, ({"scale_std": c.scale_std, "calibration": "bench config (scale_std: gain tolerance)"}
+                                     if c.scale_std else {})
             if c.calibration_file:
                 table = env["load_calibration"](c.calibration_file).get("displacement_sensor", {})
                 if not float(table.get("scale", 0.0)) > 0:

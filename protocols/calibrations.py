@@ -206,18 +206,39 @@ class CalibrateShuttle(Protocol):
         s_driver = float(_sensor_identity(run, "shuttle").get("scale") or 0.0) or float("nan")
         ratio = k_force / k_res
         ratio_std = ratio * math.hypot(k_force_std / k_force, k_res_std / k_res)
+        # the known-force method's budget: the displacement's scatter and the shuttle laser's
+        # scale (its gain tolerance or calibration; the resonance needs none)
+        from capillab.analysis.budget import combine, component, relative
+
+        ident = _sensor_identity(run, "shuttle")
+        scale_std = float(ident.get("scale_std") or 0.0)
+        force_budget = [component("displacement under the known force (scatter)", "A", k_force, k_force_std, 1.0,
+                                  "scatter")]
+        if scale_std and s_driver > 0:
+            force_budget.append(relative("shuttle sensor scale", "B", scale_std / s_driver, k_force,
+                                         str(ident.get("calibration") or "bench config"), value=s_driver, power=-1.0))
+        k_force_std, force_budget = combine(force_budget)
+        # the combined value: the resonance method's, its std covering the two methods'
+        # disagreement (rectangular, half-width the difference)
+        stiffness_std, stiffness_budget = combine([
+            component("resonance fit (ring-down frequency and decay)", "A", k_res, k_res_std, 1.0, "scatter"),
+            component("disagreement of the resonance and known-force methods", "B", k_force - k_res,
+                      abs(k_force - k_res) / math.sqrt(3.0), 1.0, "the known-force method")])
         out = {"stiffness_resonance": k_res, "stiffness_resonance_std": k_res_std,
                "resonance_frequency": w / (2 * math.pi), "stiffness_force": k_force,
-               "stiffness_force_std": k_force_std, "stiffness": k_res, "stiffness_std": k_res_std,
+               "stiffness_force_std": k_force_std, "stiffness_force_budget": force_budget,
+               "stiffness": k_res, "stiffness_std": stiffness_std, "stiffness_budget": stiffness_budget,
+               "methods_difference": k_force - k_res,
                "agreement": abs(k_res - k_force) / k_res, "shuttle_mass": mass,
                "sensor_scale": s_driver * ratio, "sensor_scale_std": s_driver * ratio_std,
                "sensor_scale_driver": s_driver, "status": run.status,
                "units": {"stiffness_resonance": "N/m", "stiffness_force": "N/m", "stiffness": "N/m",
                          "stiffness_std": "N/m", "stiffness_resonance_std": "N/m", "stiffness_force_std": "N/m",
                          "resonance_frequency": "Hz", "shuttle_mass": "kg", "agreement": "fraction",
-                         "sensor_scale": "m/V", "sensor_scale_std": "m/V", "sensor_scale_driver": "m/V"}}
+                         "sensor_scale": "m/V", "sensor_scale_std": "m/V", "sensor_scale_driver": "m/V",
+                         "methods_difference": "N/m"}}
         out["calibration_file"] = str(write_calibration(run, "shuttle", {
-            "stiffness": k_res, "stiffness_std": k_res_std, "stiffness_resonance": k_res,
+            "stiffness": k_res, "stiffness_std": stiffness_std, "stiffness_resonance": k_res,
             "stiffness_force": k_force, "stiffness_force_std": k_force_std},
             extra={"displacement_sensor": {"scale": s_driver * ratio, "scale_std": s_driver * ratio_std}}))
         return out
@@ -225,6 +246,7 @@ class CalibrateShuttle(Protocol):
     @staticmethod
     def summary(r):
         return (f"shuttle stiffness: {r['stiffness_resonance']:.4g} +- {r['stiffness_std']:.2g} N/m by resonance "
+                f"(the std covers the methods' difference) "
                 f"({r['resonance_frequency']:.4g} Hz), {r['stiffness_force']:.4g} N/m by a known force; they "
                 f"agree within {100 * r['agreement']:.2f} % (the shuttle laser's scale: "
                 f"{r['sensor_scale']:.5g} +- {r['sensor_scale_std']:.2g} m/V)\ncalibration file: {r['calibration_file']}")

@@ -358,12 +358,15 @@ class SimulatedBench(BenchFaults):
             "instruments": {
                 "daq": {"driver": "simulated-ai", "channels": "x,e"},
                 "shift_stage": {"driver": "pi-gcs2", "model": "C-863", "url": stage.url},
-                "shuttle_sensor": {"driver": "lc-2440", "input": "daq", "channel": 0, "scale": scale},
-                "shift_sensor": {"driver": "lc-2440", "input": "daq", "channel": 1, "scale": scale},
+                "shuttle_sensor": {"driver": "lc-2440", "input": "daq", "channel": 0, "scale": scale,
+                                   "scale_std": SPREADS["lc2440_scale"] * scale},
+                "shift_sensor": {"driver": "lc-2440", "input": "daq", "channel": 1, "scale": scale,
+                                   "scale_std": SPREADS["lc2440_scale"] * scale},
             },
             "roles": {"daq": "daq", "stage": "shift_stage", "shuttle": "shuttle_sensor", "shift": "shift_sensor"},
             "sample": {"pad_radius": cfg.pad_radius, "gap": cfg.gap, "liquid": cfg.liquid or "",
-                       "shuttle_mass": cfg.shuttle_mass, "shuttle_stiffness": k_nominal},
+                       "shuttle_mass": cfg.shuttle_mass, "shuttle_stiffness": k_nominal,
+                       "shuttle_stiffness_std": SPREADS["shuttle_stiffness"] * k_nominal},
             "protocol": {"origin": cfg.stage_origin},
         }
         return cls(world, [stage], config, {"daq": ai})
