@@ -115,8 +115,11 @@ def test_shuttle_calibration_recovers_stiffness_and_laser_scale(seed, calibrated
     assert ok, figures
     ok, figures = _within(a["sensor_scale"], a["sensor_scale_std"], parts["shuttle_sensor_scale"]["true"])
     assert ok, figures
-    assert a["stiffness_std"] < 1e-3 * a["stiffness"]          # informative against the 3 % spread
-    assert abs(parts["shuttle_stiffness"]["true"] - 1.0) > 3 * a["stiffness_std"]
+    # the resonance method alone is informative against the 3 % spread; the combined std also
+    # covers the known-force method's disagreement (issue 25), so it bounds their difference
+    assert a["stiffness_resonance_std"] < 1e-3 * a["stiffness"]
+    assert a["stiffness_std"] >= abs(a["methods_difference"]) / 2
+    assert abs(parts["shuttle_stiffness"]["true"] - 1.0) > 3 * a["stiffness_resonance_std"]
     text = open(a["calibration_file"]).read()
     assert "[shuttle]" in text and "[displacement_sensor]" in text and "stiffness_std" in text
 
@@ -177,9 +180,9 @@ def test_lateral_static_with_the_calibration_files(calibrated, tmp_path):
                         + 4 * (shift["scale_std"] / shift["scale"]) ** 2))
     err_cal, err_nom = cal["lateral_stiffness"] / true - 1, nominal / true - 1
     assert abs(err_cal) <= 3 * rel + 1e-6, (err_cal, rel)
-    # the nominal parts are off by more than the calibrated result's whole budget allows: on this
-    # seed 1.9 % against 0.44 % (within its 3 x 0.46 %)
-    assert abs(err_nom) > 3 * max(abs(err_cal), rel), (err_nom, err_cal, rel)
+    # the nominal parts are off by much more than the calibrated result: on this seed 1.9 %
+    # against 0.44 % (the calibrated budget, 1.4 %, now covers the shuttle methods' difference)
+    assert abs(err_nom) > 3 * abs(err_cal), (err_nom, err_cal, rel)
 
 
 class _AI:

@@ -56,7 +56,8 @@ def test_lateral_static_recovers_the_meniscus_stiffness(tmp_path):
     a, truth, run_file = run_and_truth(tmp_path, "lateral-static", "shifts=0um:60um:5")
     assert a["model_lateral_stiffness"] == pytest.approx(truth["lateral_stiffness"], rel=1e-5)
     assert a["lateral_stiffness"] == pytest.approx(expected_static_slope(truth, a["shuttle_stiffness"]), rel=0.01)
-    assert a["lateral_stiffness_std"] < 0.02 * a["lateral_stiffness"]
+    # the nominal k_sh (3 %) and the two LC-2440 scales (1 % each, x e/shift) dominate (issue 25)
+    assert a["lateral_stiffness_std"] < 0.05 * a["lateral_stiffness"]
     # k_sh enters the analysis only: the same record re-analysed with the true k_sh
     code, out, err = cli("analyze", run_file, "--json", "--set", f"shuttle_stiffness={truth['shuttle_stiffness']}")
     assert code == 0, err

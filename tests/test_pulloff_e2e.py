@@ -166,7 +166,8 @@ def _check(a, truth, cycles):
     px = truth["parts"]["pixel_size"]
     scale = (px["nominal"] / px["true"]) ** 3       # the frames carry the lens's nominal scale
     assert np.array(a["volume"]) == pytest.approx(scale * np.array(world), rel=0.015)
-    assert np.all(np.array(a["volume_std"]) < 0.02 * np.array(a["volume"]))
+    # the pixel size's 1 % tolerance enters the volume three times (issue 25)
+    assert np.all(np.array(a["volume_std"]) < 0.035 * np.array(a["volume"]))
     for k in ("receding_angle_top", "receding_angle_bottom"):
         assert a[k] == pytest.approx([30.0] * cycles, abs=1.0)
     assert a["advancing_angle_top"] == pytest.approx([42.0] * cycles, abs=1.0)
