@@ -76,8 +76,7 @@ class CalibrateBeam(Protocol):
 
     SETTINGS = {**SETTINGS,
                 "max_sample_gap": Setting(0.1, "s", help="(the pull-off bench's watchdog setting)"),
-                "max_blind_travel": Setting(20e-6, "m", help="(the pull-off bench's bounded-move setting)"),
-                "sample_period": Setting(0.0, "s", ge=0, help="(unused here; the pull-off bench's sampling setting)")}
+                "max_blind_travel": Setting(20e-6, "m", help="(the pull-off bench's bounded-move setting)")}
 
     def __init__(self, settings):
         self.s = settings
