@@ -10,11 +10,12 @@ def cmd_check(args) -> int:
 
     sim = None
     if args.sim:
-        from capillab.simulators.bench import SimulatedBench
+        from capillab.simulators.bench import BENCHES, SimulatedBench
 
         from .bench import check_bench
 
-        sim = SimulatedBench.start(args.sim)
+        # a bench as 'run --sim' has it (in-process, its own clock); one instrument served alone
+        sim = SimulatedBench.start(args.sim, in_process=args.sim in BENCHES)
         bench = check_bench(sim.config)
     else:
         bench = check_bench_file(args.bench)

@@ -40,9 +40,10 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 from dataclasses import dataclass
 from typing import Callable
+
+from capillab import clock as _clock
 
 from .server import PtyServer
 
@@ -94,7 +95,7 @@ class MTSICSBalanceSim:
     """The balance: ``feed(bytes) -> bytes`` for the servers, ``tick()`` for SIR."""
 
     def __init__(self, load: Callable[[float], float] | None = None, config: BalanceConfig | None = None,
-                 clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep):
+                 clock: Callable[[], float] = _clock.now, sleep: Callable[[float], None] = _clock.sleep):
         self.cfg = cfg = config or BalanceConfig()
         if cfg.unit not in UNIT_KG:
             raise ValueError(f"unit {cfg.unit!r} not one of {sorted(UNIT_KG)}")

@@ -5,6 +5,7 @@ transport (LK-G3000 on a pty, C-863 and E-709 on TCP) and returns the bench conf
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -167,6 +168,10 @@ class SimulatedBench(BenchFaults):
                 uninstall_clock(sim_clock)
             raise
         bench.clock = sim_clock
+        if sim_clock is not None:
+            # a bench dropped without stop() (a checked request never run) must not leave its
+            # clock as the process's clock
+            weakref.finalize(bench, uninstall_clock, sim_clock)
         if not in_process:
             bench._serve_objects(host)
         if faults:

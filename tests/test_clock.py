@@ -102,9 +102,10 @@ def test_a_loopback_reply_arrives_after_latency_and_line_time():
 def test_no_module_keeps_its_own_wall_clock():
     """Time comes from capillab.clock; the wall clock is kept only where it is meant, each
     place saying why: served simulators' socket loops, the recorder's flush cadence, the
-    window's paint budget and its image worker's frame interval, SWMR retries on a file another process writes."""
+    window's paint budget and its image worker's frame interval, SWMR retries on a file another
+    process writes, the time Surface Evolver (another program) took."""
     allowed = {"src/capillab/clock.py", "simulators/server.py", "daq/recorder.py", "daq/gui/window.py",
-               "daq/gui/live_image.py", "analysis/runfile.py"}
+               "daq/gui/live_image.py", "analysis/runfile.py", "analysis/evolver.py"}
     pattern = re.compile(r"\btime\.(monotonic|sleep|perf_counter)\(")
     hits = []
     for folder in ("drivers", "simulators", "daq", "protocols", "analysis", "src"):

@@ -92,7 +92,7 @@ class BenchPanel(QtWidgets.QWidget):
                     from capillab.daq.bench import check_bench
                     from capillab.simulators.bench import SimulatedBench
 
-                    sim = SimulatedBench.start(sim_bench)
+                    sim = SimulatedBench.start(sim_bench, in_process=True)
                     bench = check_bench(sim.config)
                 else:
                     from capillab.daq.session import check_bench_file
