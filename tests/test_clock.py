@@ -3,7 +3,8 @@ its timers at their own times, paces to the wall clock on request; the in-proces
 deliver replies at their modelled times; no module keeps its own wall clock where the run's
 is meant; the same seed gives the same run."""
 import re
-import threading
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -138,15 +139,13 @@ def test_the_same_seed_gives_the_same_run_even_with_the_cores_busy(tmp_path):
         return out
 
     first = run("a")
-    stop = threading.Event()
-    spinners = [threading.Thread(target=lambda: [None for _ in iter(lambda: stop.is_set(), True)], daemon=True)
-                for _ in range(2)]
-    for s in spinners:
-        s.start()
+    spinners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
     try:
-        second = run("b")
+        second = run("b")                       # both cores busy beside it
     finally:
-        stop.set()
+        for s in spinners:
+            s.kill()
+            s.wait()
     a, b = _streams(first.run_file), _streams(second.run_file)
     assert a.keys() == b.keys() and a
     for name in a:

@@ -52,8 +52,8 @@ def _events(path):
 
 
 def test_pause_and_resume_during_a_pull_off(tmp_path):
-    # signals come on the wall clock: the simulated bench keeps its pace (--realtime)
-    proc = subprocess.Popen([sys.executable, "-m", "capillab.daq.cli", "run", "pull-off", "--sim", "--realtime",
+    # signals come on the wall clock: the simulated bench keeps a pace (three times real time)
+    proc = subprocess.Popen([sys.executable, "-m", "capillab.daq.cli", "run", "pull-off", "--sim", "--speed", "3",
                              "--json", "--out", str(tmp_path), "--set", "cycles=1", *PULL_OFF_FAST],
                             stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)

@@ -3,13 +3,19 @@ no error, and silx finds its default plot (issue 28, "Done when")."""
 import h5py
 import pytest
 from conftest import PULL_OFF_FAST
+from test_loaded_machine import RUNS
 from test_nexus_files import nexus_check
 
 from capillab import protocols
 
 pytestmark = pytest.mark.slow
 
-OVERRIDES = {"pull-off": {k: v for k, v in (s.split("=", 1) for s in PULL_OFF_FAST[1::2])} | {"cycles": "2"}}
+#: the shortest settings that give each analysis what it needs (tests/test_loaded_machine.py's),
+#: two quick pull-off cycles
+OVERRIDES = {**dict(RUNS),
+             "pull-off": {k: v for k, v in (s.split("=", 1) for s in PULL_OFF_FAST[1::2])} | {"cycles": "2"},
+             # the default plot of afm-pull-off is the force against humidity: two humidities
+             "afm-pull-off": {**dict(RUNS)["afm-pull-off"], "humidities": "30,60"}}
 
 
 @pytest.fixture(scope="module")

@@ -21,7 +21,7 @@ def cli(*args, timeout=30):
 @pytest.mark.timeout(60)
 def test_kill_9_during_a_pull_off_keeps_the_finished_cycles(tmp_path):
     t0 = time.monotonic()
-    proc = subprocess.Popen([sys.executable, "-m", "capillab.daq.cli", "run", "pull-off", "--sim", "--realtime", "--yes",
+    proc = subprocess.Popen([sys.executable, "-m", "capillab.daq.cli", "run", "pull-off", "--sim", "--speed", "3", "--yes",
                              "--out", str(tmp_path), "--set", "cycles=3", *PULL_OFF_FAST],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
@@ -29,7 +29,7 @@ def test_kill_9_during_a_pull_off_keeps_the_finished_cycles(tmp_path):
             if "retracted (cycle 1)" in line:
                 break
             assert time.monotonic() - t0 < 40, "the first cycle never ended"
-        time.sleep(1.5)                           # into the second cycle's approach
+        time.sleep(0.4)                           # into the second cycle's approach (1.2 s at x3)
     finally:
         proc.kill()
         proc.wait()
