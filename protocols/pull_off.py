@@ -246,9 +246,12 @@ class PullOff(Protocol):
 
     @staticmethod
     def summary(result: dict) -> str:
-        lines = [f"{'cycle':>5} {'pull-off force':>16} {'rupture distance':>18}"]
-        for i, (f, d) in enumerate(zip(result["pull_off_force"], result["rupture_distance"])):
-            lines.append(f"{i + 1:>5} {f * 1e6:>13.2f} uN {d * 1e6:>15.1f} um")
+        lines = [f"{'cycle':>5} {'pull-off force':>22} {'rupture distance':>20}"]
+        n = len(result["pull_off_force"])
+        f_std = result.get("pull_off_force_cycle_std") or [float("nan")] * n
+        d_std = result.get("rupture_distance_std") or [float("nan")] * n
+        for i, (f, fs, d, ds) in enumerate(zip(result["pull_off_force"], f_std, result["rupture_distance"], d_std)):
+            lines.append(f"{i + 1:>5} {f * 1e6:>10.2f} +- {fs * 1e6:5.2f} uN {d * 1e6:>9.1f} +- {ds * 1e6:4.1f} um")
         if result.get("model_pull_off_force_per_cycle"):
             lines.append(f"per cycle, model from the {result.get('model_inputs', 'sample')} inputs:")
             for i, (v, m, ms) in enumerate(zip(result["volume"], result["model_pull_off_force_per_cycle"],
