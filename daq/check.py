@@ -19,6 +19,7 @@ from capillab.drivers.interfaces import (
     Identified,
     Microphone,
     Positioner,
+    Referenceable,
     Waveform,
     WaveformState,
 )
@@ -37,7 +38,11 @@ def readings_of(inst, caps: tuple[type, ...]) -> dict:
     out = {}
     if Positioner in caps:
         out["position"] = _reading(inst.position(), "m")
-        out["on_target"] = _reading(float(inst.on_target()), "")
+        if Referenceable in caps and not inst.referenced():
+            # an incremental axis after power-up: the protocol references it before it moves
+            out["referenced"] = _reading(0.0, "")
+        else:
+            out["on_target"] = _reading(float(inst.on_target()), "")
     if ForceSensor in caps:
         out["force"] = _reading(inst.read_force(), "N")
     elif DisplacementSensor in caps:
