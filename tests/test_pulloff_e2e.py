@@ -87,14 +87,15 @@ def test_info_and_runs(run_file):
 
 
 def test_sigint_aborts_cleanly(tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "capillab.daq.cli", "run", "pull-off", "--sim", "--json",
-                             "--out", str(tmp_path), "--no-analyze"], stdout=subprocess.PIPE,
+    # the signal comes on the wall clock: the simulated bench keeps a pace (three times real time)
+    proc = subprocess.Popen([sys.executable, "-m", "capillab.daq.cli", "run", "pull-off", "--sim", "--speed", "3",
+                             "--json", "--out", str(tmp_path), "--no-analyze"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     while not list(tmp_path.glob("*.h5")):
         assert time.monotonic() < deadline
         time.sleep(0.2)
-    time.sleep(3.0)
+    time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 1, err
