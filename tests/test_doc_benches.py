@@ -1,0 +1,33 @@
+"""The example files shipped in docs/ are accepted by the commands their guide gives."""
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+DOCS = Path(__file__).resolve().parent.parent / "docs"
+BENCHES = sorted((DOCS / "benches").glob("*.toml"))
+
+
+def run_cli(*args, timeout=120):
+    proc = subprocess.run([sys.executable, "-m", "capillab.daq.cli", *args], capture_output=True,
+                          text=True, timeout=timeout)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def test_every_protocol_family_has_a_bench_file():
+    assert {p.stem for p in BENCHES} >= {"pull-off", "harmonic", "lateral", "afm"}
+
+
+@pytest.mark.parametrize("bench", BENCHES, ids=[p.stem for p in BENCHES])
+def test_check_accepts_the_real_bench_file(bench):
+    code, out, err = run_cli("check", "--bench", str(bench))
+    assert code == 0, err
+    assert "valid" in out.splitlines()[0]
+    assert "simulated" not in bench.read_text().split("[instruments", 1)[0]
+
+
+def test_real_bench_guide_names_every_bench_file():
+    guide = (DOCS / "real-bench.md").read_text()
+    for bench in BENCHES:
+        assert f"docs/benches/{bench.name}" in guide
