@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+import textwrap
 
 from capillab import __version__
 
@@ -23,6 +24,21 @@ class UsageError(Exception):
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         raise UsageError(f"{self.prog}: {message}")
+
+
+class _RunParser(_Parser):
+    """``capillab run``: its help ends with the protocols and what each does (built only when the
+    help is asked for, so a run imports no protocol it does not use)."""
+
+    def format_help(self):
+        from capillab import protocols
+
+        lines = ["protocols (capillab protocols NAME lists a protocol's settings):"]
+        for name in protocols.PROTOCOLS:
+            lines.append(textwrap.fill(protocols.summary(name), width=96, initial_indent=f"  {name:<30} ",
+                                       subsequent_indent=" " * 33, break_on_hyphens=False))
+        self.epilog = "\n".join(lines)
+        return super().format_help()
 
 
 # --- run -------------------------------------------------------------------------------------
@@ -84,10 +100,11 @@ def cmd_protocols(args) -> int:
             cls = protocols.load(name)
         except KeyError:
             raise ConfigError(f"unknown protocol {name!r} (known: {', '.join(protocols.PROTOCOLS)})") from None
-        doc = (cls.__doc__ or sys.modules[cls.__module__].__doc__ or "").strip().splitlines()
         print(f"{name}  (simulated bench: {cls.BENCH})")
-        if doc:
-            print(f"    {doc[0]}")
+        text = protocols.summary(name, cls)
+        if text:
+            print(textwrap.fill(text, width=96, initial_indent="    ", subsequent_indent="    ",
+                                break_on_hyphens=False))
         for key, spec in cls.SETTINGS.items():
             default = "(from the bench)" if spec.default is None else spec.default
             unit = f" {spec.unit}" if spec.unit and spec.default is not None else ""
@@ -105,14 +122,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-q", "--quiet", action="store_true", help="only warnings on stderr")
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
 
-    r = sub.add_parser("run", help="run a protocol")
-    r.add_argument("protocol")
+    from capillab.protocols import PROTOCOLS
+
+    r = sub.add_parser("run", help="run a protocol", formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description=textwrap.fill("Run a protocol on a real bench (--bench FILE) or the simulated "
+                                                 "one (--sim), record it to an HDF5 run file and analyse it.",
+                                                 width=78))
+    r.__class__ = _RunParser
+    r.add_argument("protocol", metavar="PROTOCOL", help=f"the protocol to run ({len(PROTOCOLS)}, listed below)")
     r.add_argument("--sim", action="store_true", help="run on the simulated bench")
     r.add_argument("--bench", help="bench config (TOML) for real instruments")
     r.add_argument("--config", help="protocol settings (TOML)")
-    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="one protocol setting, repeatable; a number with its unit, bare numbers SI "
+                        "(--set cycles=1 --set retract_speed=20um/s --set dwell=2s); wins over --config "
+                        "and the bench file's [protocol]; 'capillab protocols NAME' lists the keys, units "
+                        "and ranges")
     r.add_argument("--out", default="runs", help="folder for run files (default: runs)")
-    r.add_argument("--operator", default="")
+    r.add_argument("--operator", default="", metavar="NAME",
+                   help="who runs the bench (free text, e.g. --operator \"A. Smith\"), recorded in the run "
+                        "file; default: none")
     r.add_argument("--yes", action="store_true", help="answer operator prompts at once")
     r.add_argument("--no-analyze", action="store_true", help="skip the analysis after the run")
     r.add_argument("--seed", type=int, help="with --sim: draw the bench's imperfect parts from this seed")
@@ -121,7 +150,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "as the computer allows, on simulated time)")
     r.add_argument("--speed", type=float, metavar="X",
                    help="with --sim: simulated seconds per wall second (e.g. 10); implies pacing")
-    r.add_argument("--json", action="store_true")
+    r.add_argument("--json", action="store_true",
+                   help="print run_file, status and analysis (SI values) as one JSON object")
     r.set_defaults(func=cmd_run)
 
     pr = sub.add_parser("protocols", help="the protocols and their settings")

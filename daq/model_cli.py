@@ -15,6 +15,7 @@ Exit codes (issue 10, item 7):
 """
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 
@@ -455,17 +456,59 @@ MODELS = {
 }
 TABLES = {"lateral": _lateral_table, "lateral-evolver": _lateral_table}
 
+#: every value option of ``capillab model``: (metavar, help with unit, range and an example)
+MODEL_OPTIONS = {
+    "radius": ("LENGTH", "sphere or pad radius, m (e.g. 0.5mm); > 0"),
+    "gap": ("LENGTH[:STOP:N]", "separation, m: one value or start:stop:count (e.g. 70um:150um:9); >= 0, > 0 "
+                               "for pinned bridges"),
+    "volume": ("VOLUME", "liquid volume, m^3 (e.g. 0.05uL, \"3.14 nL\"); > 0; lateral: default pad area x gap"),
+    "surface-tension": ("TENSION", "surface tension, N/m (e.g. 0.072); > 0; default: the --liquid's"),
+    "angle-sphere": ("DEG", "contact angle on the upper solid, degrees, 0-180 (e.g. 30); pair: on both "
+                            "grains, below 90"),
+    "angle-plane": ("DEG", "contact angle on the lower solid, degrees, 0-180; default: --angle-sphere"),
+    "alpha": ("ALPHA", "lateral-damping: alpha = 4 nu tau / h^2, dimensionless, > 0 (e.g. 0.18); lateral-map: "
+                       "start:stop:count, log-spaced (e.g. 40:4000:16)"),
+    "mass-ratio": ("MTILDE", "lateral-damping: m~ = 2 m / (rho S h), dimensionless, > 0 (e.g. 99); lateral-map: "
+                             "start:stop:count, log-spaced (e.g. 400:1000:14)"),
+    "viscosity": ("PA_S", "kelvin-voigt: dynamic viscosity, Pa*s (e.g. 0.5); default: the --liquid's"),
+    "density": ("KG_M3", "kelvin-voigt: density, kg/m^3 (e.g. 970); default: the --liquid's"),
+    "size": ("LENGTH", "lateral-stiffness: pad radius (circle) or side (square), m (e.g. 4.7mm); lateral "
+                       "--pad square: the pad's side; > 0"),
+    "shift": ("LENGTH[:STOP:N]", "lateral shift of the pads, m (e.g. 50um); lateral: start:stop:count "
+                                 "(e.g. 0:50um:6); default 0"),
+    "liquid": ("NAME", "a liquid by name for surface tension, viscosity and density (water, isopropanol, "
+                       "R47V500, ...; README lists them)"),
+    "out": ("FILE", "lateral-map: write the map to FILE.png (a figure) or any other name (JSON)"),
+    "solid": ("SHAPE", "meniscus: upper solid, sphere | cone | truncated-cone | plane; default sphere"),
+    "half-angle": ("DEG", "meniscus --solid cone or truncated-cone: half-angle, degrees, below 90 (e.g. 50)"),
+    "tip-radius": ("LENGTH", "meniscus --solid truncated-cone: radius of the flat tip, m (e.g. 20um); > 0"),
+    "lower": ("SHAPE", "meniscus: lower solid, plane | cavity; default plane"),
+    "cavity-angle": ("DEG", "meniscus --lower cavity: the cavity's half-angle, degrees, below 90 (e.g. 60)"),
+    "cavity-radius": ("LENGTH", "meniscus --lower cavity: the cavity's mouth radius, m (e.g. 0.4mm); > 0"),
+    "radius2": ("LENGTH", "pair, soulie: the second grain's radius, m (e.g. 0.3mm); default --radius"),
+    "law": ("LAW", "pair: soulie | sphere-sphere | israelachvili | table; default soulie"),
+    "pad": ("SHAPE", "lateral: pad shape, circle (--radius) or square (--size); default circle"),
+    "levels": ("N", "lateral: Surface Evolver refinement levels for the Richardson extrapolation, 2-5; default 3"),
+    "segments": ("N", "lateral: segments of the contact line before refinement, 4-64; default 8"),
+}
+
 
 def add_parser(sub) -> None:
-    m = sub.add_parser("model", help="evaluate a physics model")
-    m.add_argument("model", choices=sorted(MODELS))
-    for opt in ("radius", "gap", "volume", "surface-tension", "angle-sphere", "angle-plane",
-                "alpha", "mass-ratio", "viscosity", "density", "size", "shift", "liquid", "out",
-                "solid", "half-angle", "tip-radius", "lower", "cavity-angle", "cavity-radius", "radius2", "law",
-                "pad", "levels", "segments"):
-        m.add_argument(f"--{opt}")
-    m.add_argument("--shape", choices=["circle", "square"], default="circle")
-    m.add_argument("--json", action="store_true")
+    m = sub.add_parser("model", help="evaluate a physics model",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Evaluate one model of Lambert 2010, chapter 4, on its own. Lengths, volumes\n"
+                                   "and forces take units (100um, 0.05uL, \"0.072 N/m\"); bare numbers are SI;\n"
+                                   "angles are degrees.",
+                       epilog="models:\n" + "\n".join(f"  {name:<18} {text}" for name, (_, text) in MODELS.items())
+                              + "\n\nexample:\n  capillab model sphere-plane --radius 0.5mm --gap 0:100um:5 "
+                                "--volume 0.05uL --liquid water --angle-sphere 30")
+    m.add_argument("model", choices=sorted(MODELS), metavar="MODEL", help="the model (listed below)")
+    for opt, (metavar, text) in MODEL_OPTIONS.items():
+        m.add_argument(f"--{opt}", metavar=metavar, help=text)
+    m.add_argument("--shape", choices=["circle", "square"], default="circle",
+                   help="lateral-stiffness: pad shape, circle (--size is the radius) or square (--size is "
+                        "the side); default circle")
+    m.add_argument("--json", action="store_true", help="print the result as JSON (SI values, a units map)")
     m.add_argument("--no-cache", action="store_true",
                    help="lateral: do not read or write the Surface Evolver result cache")
     m.set_defaults(func=run_model)

@@ -201,3 +201,30 @@ def test_model_pinned_bridge_without_solution_exits_1():
                              "--surface-tension", "0.072")
     assert code == 1 and out == ""
     assert "no solution" in one_clean_line(err) and "no pinned meniscus" in one_clean_line(err)
+
+
+def test_run_help_lists_every_protocol_and_explains_set_and_operator():
+    from capillab.protocols import PROTOCOLS
+
+    code, out, err = run_cli("run", "--help")
+    assert code == 0, err
+    listed = out.split("protocols (capillab protocols NAME", 1)[1]
+    for name in PROTOCOLS:
+        assert f"\n  {name} " in listed
+    options = out.split("options:", 1)[1]
+    assert "retract_speed=20um/s" in options and "recorded in the run file" in options
+
+
+def test_every_model_option_has_help_and_protocol_summaries_are_whole_and_own():
+    import argparse
+
+    from capillab import protocols
+    from capillab.daq.cli import build_parser
+
+    parser = build_parser()
+    model = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices["model"]
+    for action in model._actions:
+        assert action.help, action.option_strings
+    texts = [protocols.summary(name) for name in protocols.PROTOCOLS]
+    assert all(t.endswith(".") for t in texts)
+    assert len(set(texts)) == len(texts)            # calibrate-shuttle/-camera have their own
