@@ -75,8 +75,8 @@ class PullOff(Protocol):
                                                              "the last monitored sample"),
                 "max_sample_gap": Setting(0.1, "s", gt=0, help="while moving, a stream silent for longer "
                                                          "trips the sample watchdog"),
-                "sample_period": Setting(5e-3, "s", ge=0, le=0.05, help="time between two force samples: "
-                                         "5 ms is 0.5 um of a 100 um/s retract (0: as fast as the links answer, "
+                "sample_period": Setting(10e-3, "s", ge=0, le=0.05, help="time between two force samples: "
+                                         "10 ms is 1 um of a 100 um/s retract (0: as fast as the links answer, "
                                          "about 1.7 ms on an LK-G at 115200 baud)")}
 
     # --- helpers --------------------------------------------------------------------------

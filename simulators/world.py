@@ -237,7 +237,14 @@ class PullOffWorld:
             v_max = self.stage.velocity + self.fine.velocity
             rates = self._evaporation_rates()
             form_gap = None
-            z = self.gripper(self.t) - cfg.contact_position
+            # the fine stage mostly rests: its position is then read once, not at every step
+            fine = self.fine
+            if fine.wave is None and not fine.moving(self.t) and not fine.moving(target):
+                offset = fine.position(target) - cfg.contact_position
+                position = self.stage.position
+            else:
+                offset, position = -cfg.contact_position, self.gripper
+            z = position(self.t) + offset
             while self.t < target:
                 gap = z - self.deflection
                 free = not self.bridged and gap > 0.0
@@ -248,7 +255,7 @@ class PullOffWorld:
                 else:
                     dt = min(cfg.dt, target - self.t)
                 self.t += dt
-                z = self.gripper(self.t) - cfg.contact_position
+                z = position(self.t) + offset
                 if self._z_last is not None and z != self._z_last:
                     opening = z > self._z_last
                     if opening and not self.stretching and self.bridged and self.cycles:
