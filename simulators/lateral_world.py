@@ -140,7 +140,7 @@ class LateralWorld:
 
     #: an idle span longer than IDLE_SPAN (s) is crossed in steps of 2**COARSE_DOUBLINGS fine
     #: steps (51 ms), all but its last FINE_TAIL
-    IDLE_SPAN, COARSE_DOUBLINGS, FINE_TAIL = 1.0, 8, 0.5
+    IDLE_SPAN, COARSE_DOUBLINGS, FINE_TAIL = 1.0, 8, 0.1
 
     @property
     def COARSE(self) -> float:

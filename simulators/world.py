@@ -35,6 +35,8 @@ from .kinematics import Axis
 
 #: the longest step (s) of the free beam's exact relaxation (the history's time resolution then)
 FREE_STEP = 2e-3
+#: m: a free beam this close to its rest deflection is at rest (the LK-G10 resolves 10 nm)
+REST = 1e-10
 
 
 @dataclass
@@ -251,7 +253,11 @@ class PullOffWorld:
                 if free:
                     if form_gap is None:
                         form_gap = self.formation_gap()
-                    dt = min(target - self.t, max(cfg.dt, 0.5 * (gap - form_gap) / v_max), FREE_STEP)
+                    longest = FREE_STEP
+                    if (abs(self.deflection + self.hung_mass * 9.81 / k) < REST
+                            and not self.stage.moving(self.t) and not self.stage.moving(target)):
+                        longest = target - self.t      # at rest and nothing moves: one exact step
+                    dt = min(target - self.t, max(cfg.dt, 0.5 * (gap - form_gap) / v_max), longest)
                 else:
                     dt = min(cfg.dt, target - self.t)
                 self.t += dt
