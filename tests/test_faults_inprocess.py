@@ -1,12 +1,20 @@
 """Faults of the in-process instruments: the simulated buffered AI (daq_sim.py) and the
-simulated camera (camera_sim.py), through ``set_faults`` as the bench's ``[faults]`` arms them."""
-import time
-
+simulated camera (camera_sim.py), through ``set_faults`` as the bench's ``[faults]`` arms them.
+They run on a simulated clock, as inside ``run --sim``: the durations asserted are simulated
+seconds, exact whatever the machine's load."""
 import numpy as np
 import pytest
 
+from capillab import clock
+from capillab.clock import SimulatedClock
 from capillab.simulators.camera_sim import SimulatedCamera
 from capillab.simulators.daq_sim import SimulatedVoltageInput
+
+
+@pytest.fixture(autouse=True)
+def simulated_time():
+    with clock.using(SimulatedClock()):
+        yield
 
 
 @pytest.fixture
@@ -59,10 +67,10 @@ def test_ai_stall_times_out_on_every_read(ai):
     card = ai("stall@after=1")
     card.read_block(0.5)
     for _ in range(2):
-        t0 = time.monotonic()
+        t0 = clock.now()
         with pytest.raises(TimeoutError):
             card.read_block(0.1)
-        assert 0.09 <= time.monotonic() - t0 < 0.3
+        assert 0.09 <= clock.now() - t0 < 0.3
 
 
 def test_ai_delay_past_the_timeout_then_the_block_arrives(ai):
@@ -75,9 +83,9 @@ def test_ai_delay_past_the_timeout_then_the_block_arrives(ai):
 
 def test_ai_slow_and_close(ai):
     card = ai("slow@by=80ms", "close@after=2")
-    t0 = time.monotonic()
+    t0 = clock.now()
     card.read_block(0.5)
-    assert time.monotonic() - t0 >= 0.08
+    assert clock.now() - t0 >= 0.08 - 1e-9
     card.read_block(0.5)
     for _ in range(2):
         with pytest.raises(ConnectionError, match="daq"):
@@ -100,9 +108,9 @@ def test_camera_faults(camera):
     g = camera.grab().image
     assert np.isfinite(g).all() and np.abs(g[:16]).max() > 10
     i = camera.grab().index
-    t0 = time.monotonic()
+    t0 = clock.now()
     j = camera.grab().index
-    assert time.monotonic() - t0 >= 0.06 and j == i + 1
+    assert clock.now() - t0 == pytest.approx(0.06) and j == i + 1      # exactly the slow fault's delay
     assert i == f.index + 4                         # the dropped frame is missing
     assert [e.kind for e in camera.faults.fired] == ["nan", "out-of-range", "garble", "drop", "slow"]
 
