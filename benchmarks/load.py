@@ -26,13 +26,13 @@ def quick_start(n: int) -> str:
     return line.split("&&", 1)[1].strip() if "&&" in line else line
 
 
-def timed(command: str, busy: int) -> tuple[float, int]:
+def timed(command: str, busy: int) -> tuple[float, int, str]:
+    """Wall time, exit code and the last lines of the output (what failed, when it did)."""
     spinners = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(busy)]
     try:
         t0 = time.monotonic()
-        rc = subprocess.run(command, shell=True, cwd=ROOT, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL).returncode
-        return time.monotonic() - t0, rc
+        p = subprocess.run(command, shell=True, cwd=ROOT, capture_output=True, text=True)
+        return time.monotonic() - t0, p.returncode, "\n".join((p.stdout + p.stderr).splitlines()[-15:])
     finally:
         for s in spinners:
             s.kill()
@@ -48,9 +48,11 @@ def main() -> int:
     print(f"command: {command}")
     bad = 0
     for n in args.busy:
-        wall, rc = timed(command, n)
+        wall, rc, tail = timed(command, n)
         bad += rc != 0
         print(f"{n:2d} busy processes: {wall:7.1f} s wall, exit {rc}")
+        if rc != 0:
+            print(tail)
     return 1 if bad or not args.busy else 0
 
 
