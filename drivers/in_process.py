@@ -45,15 +45,8 @@ class SimulatedAIConfig(_SimulatedConfig):
     channels: str = ""
 
 
-class SimulatedWorldConfig(InstrumentConfig):
-    url: str
-    timeout: Q("s", gt=0, le=60) = 5.0
-
-    @field_validator("url")
-    @classmethod
-    def _url(cls, url):
-        parse_url(url)
-        return url
+class SimulatedWorldConfig(_SimulatedConfig):
+    url: str                                  # a world exists only on a served bench: required
 
 
 class SimulatedCameraConfig(_SimulatedConfig):
