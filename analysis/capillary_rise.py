@@ -14,9 +14,10 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import odeint
 from scipy.optimize import brentq
 
 from .closed_form import G, jurin_height
@@ -39,19 +40,30 @@ def _hoffman_inverse(theta: float) -> float:
 
 def dynamic_angle(theta_s: float, ca: float, law: str = "hoffman-voinov-tanner") -> float:
     """Dynamic (advancing) contact angle in rad for the capillary number ``ca`` >= 0."""
+    return angle_law(theta_s, law)(ca)
+
+
+def angle_law(theta_s: float, law: str) -> Callable[[float], float]:
+    """theta_d(Ca) in rad for one static angle and law, checked once (the rise equation asks
+    for it at every step of its integration)."""
     if not 0 <= theta_s <= math.pi:
         raise ModelError(f"static contact angle must lie between 0 and 180 deg, got {math.degrees(theta_s):g}")
-    ca = max(ca, 0.0)
     if law == "static":
-        return theta_s
+        return lambda ca: theta_s
     if law == "hoffman-voinov-tanner":
-        return min((theta_s ** 3 + 72.0 * ca) ** (1.0 / 3.0), math.pi)
+        cube = theta_s ** 3
+        return lambda ca: min((cube + 72.0 * max(ca, 0.0)) ** (1.0 / 3.0), math.pi)
     if law in ("jiang", "bracke"):
-        rhs = math.tanh(4.96 * ca ** 0.702) if law == "jiang" else min(2.0 * math.sqrt(ca), 1.0)
-        c = math.cos(theta_s) - rhs * (1.0 + math.cos(theta_s))
-        return math.acos(max(-1.0, min(1.0, c)))
+        cos_s = math.cos(theta_s)
+
+        def cos_law(ca: float) -> float:
+            ca = max(ca, 0.0)
+            rhs = math.tanh(4.96 * ca ** 0.702) if law == "jiang" else min(2.0 * math.sqrt(ca), 1.0)
+            return math.acos(max(-1.0, min(1.0, cos_s - rhs * (1.0 + cos_s))))
+        return cos_law
     if law == "kistler":
-        return _hoffman(ca + _hoffman_inverse(theta_s))
+        shift = _hoffman_inverse(theta_s)
+        return lambda ca: _hoffman(max(ca, 0.0) + shift)
     raise ModelError(f"unknown dynamic contact-angle law {law!r} (known: {', '.join(LAWS)})")
 
 
@@ -72,16 +84,23 @@ def rise(radius: float, surface_tension: float, density: float, viscosity: float
     h0 = h0 if h0 is not None else 1e-3 * h_inf
     R, rho, mu, gam = radius, density, viscosity, surface_tension
 
+    angle = angle_law(theta_s, law)
+    ca_per_speed = ca_scale * mu / gam
+
     def rhs(t, y):
         h, v = y
-        th = dynamic_angle(theta_s, ca_scale * mu * max(v, 0.0) / gam, law)
+        th = angle(ca_per_speed * v)
         acc = (2 * R * gam * math.cos(th) - R * R * rho * g * h - 8 * mu * h * v) / (R * R * rho * h) - v * v / h
         return [v, acc]
 
     t = np.linspace(0.0, t_end, points)
-    sol = solve_ivp(rhs, (0.0, t_end), [h0, 0.0], t_eval=t, method="LSODA", rtol=1e-8, atol=1e-12)
-    if not sol.success:
-        raise ModelError(f"capillary-rise integration failed: {sol.message}")
-    theta = [dynamic_angle(theta_s, ca_scale * mu * max(v, 0.0) / gam, law) for v in sol.y[1]]
-    return {"time": sol.t, "height": sol.y[0], "velocity": sol.y[1], "theta_d": np.array(theta),
+    # LSODA through odeint: the same integrator and tolerances as solve_ivp's "LSODA", stepped
+    # in Fortran (solve_ivp steps it from Python, about four times the cost per step; a fit
+    # integrates this equation a few hundred times)
+    y, info = odeint(rhs, [h0, 0.0], t, tfirst=True, rtol=1e-8, atol=1e-12, mxstep=100_000,
+                     full_output=True, printmessg=False)
+    if info["message"] != "Integration successful." or not np.all(np.isfinite(y)):
+        raise ModelError(f"capillary-rise integration failed: {info['message']}")
+    theta = [angle(ca_per_speed * v) for v in y[:, 1]]
+    return {"time": t, "height": y[:, 0], "velocity": y[:, 1], "theta_d": np.array(theta),
             "jurin_height": h_inf}

@@ -5,6 +5,7 @@ model's pull-off force and rupture distance for the recorded sample (4.2.3, 4.3.
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -107,11 +108,16 @@ def analyze_cycles(t, force, deflection, t_pos, position, events,
 def model_for_sample(sample: dict) -> dict:
     """The meniscus model's pull-off force and rupture distance for the recorded sample."""
     liq = find_liquid(sample["liquid"])
-    gamma = float(sample.get("surface_tension", liq.surface_tension))
-    radius = float(sample["gripper_radius"])
-    volume = float(sample["volume"])
-    th1 = math.radians(float(sample["theta_gripper_deg"]))
-    th2 = math.radians(float(sample["theta_component_deg"]))
+    return dict(_sample_model(float(sample.get("surface_tension", liq.surface_tension)),
+                              float(sample["gripper_radius"]), float(sample["volume"]),
+                              math.radians(float(sample["theta_gripper_deg"])),
+                              math.radians(float(sample["theta_component_deg"]))))
+
+
+@functools.lru_cache(maxsize=64)
+def _sample_model(gamma: float, radius: float, volume: float, th1: float, th2: float) -> dict:
+    # the model depends on these five numbers alone, and tracing the branch to its fold is
+    # the costliest step of a pull-off's analysis: a campaign's runs share their samples
     sphere = nonpinned.Sphere(radius)
     out = {"model_israelachvili_force": -israelachvili_force(radius, gamma, th1, th2)}
     try:

@@ -71,6 +71,53 @@ def _climb(r_b: float, theta_b: float, P: float, h: float, t_eval=None):
     return sol
 
 
+def _top_state(r_b: float, theta_b: float, P: float, h: float):
+    """The meridian's state (r, z, psi) where it reaches z = h, or None where :func:`_climb`
+    gives None: the same equation and end events, stepped by Hairer's DOP853 in Fortran
+    (scipy.integrate.ode; solve_ivp steps from Python at several times the cost, and the
+    pressure search shoots a few hundred times per bridge). The top is located within the
+    last step by Newton on the arc length (dz/ds = sin psi)."""
+    from scipy.integrate import ode
+
+    psi0 = math.pi - theta_b
+    sin, cos = math.sin, math.cos
+
+    def rhs(s, y):
+        return (cos(y[2]), sin(y[2]), P - sin(y[2]) / y[0])
+
+    steps = [(0.0, (r_b, 0.0, psi0))]
+    end = {"kind": None}
+
+    def solout(s, y):
+        if s == steps[-1][0]:
+            return 0
+        steps.append((s, tuple(y)))
+        if y[1] - h >= 0:
+            end["kind"] = "top"
+        elif y[0] < 1e-3 * r_b or y[1] < -1e-6 * h or math.pi - abs(y[2] - psi0) < 0:
+            end["kind"] = "other"
+        return -1 if end["kind"] else 0
+
+    o = ode(rhs).set_integrator("dop853", rtol=1e-11, atol=1e-12, nsteps=100000)
+    o.set_solout(solout)
+    o.set_initial_value(steps[0][1], 0.0)
+    with np.errstate(all="ignore"):
+        o.integrate(50 * (h + r_b))
+    if end["kind"] != "top":
+        return None
+    (sa, ya), (sb, yb) = steps[-2], steps[-1]
+    step = ode(rhs).set_integrator("dop853", rtol=1e-11, atol=1e-12, nsteps=100000)
+    s_new, y_new = sa + (sb - sa) * (h - ya[1]) / (yb[1] - ya[1]), yb
+    for _ in range(12):
+        step.set_initial_value(ya, sa)
+        y_new = tuple(step.integrate(s_new))
+        dz = sin(y_new[2])
+        if dz <= 0 or abs(y_new[1] - h) < 1e-12 * h:
+            break
+        s_new = min(max(s_new - (y_new[1] - h) / dz, sa), sb)
+    return y_new
+
+
 def bridge_profile(scene: Scene):
     """Exact zero-gravity Young-Laplace bridge between two parallel faces: bottom contact
     radius ``scene.radius``, angles ``theta_bottom`` and ``theta_top`` (the pressure found by
@@ -81,8 +128,8 @@ def bridge_profile(scene: Scene):
     tb, tt = math.radians(scene.theta_bottom), math.radians(scene.theta_top)
 
     def top_angle(P):
-        sol = _climb(r_b, tb, P, h)
-        return math.nan if sol is None else sol.y_events[0][0][2] - tt
+        y = _top_state(r_b, tb, P, h)
+        return math.nan if y is None else y[2] - tt
 
     grid = np.linspace(-6.0, 6.0, 241) / min(r_b, h)
     vals = np.array([top_angle(P) for P in grid])

@@ -8,6 +8,16 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 
 @pytest.fixture
+def simulated_time():
+    """A discrete-event clock for the test: the protocols' and fakes' waits cost no wall time
+    (tests that drive threads or sockets on the wall clock must not use it)."""
+    from capillab import clock
+
+    with clock.using(clock.SimulatedClock()) as sim:
+        yield sim
+
+
+@pytest.fixture
 def world():
     from capillab.simulators.world import PullOffWorld
 

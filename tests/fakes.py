@@ -1,10 +1,12 @@
 """A fake run context and fake instruments, so a protocol's ``run()`` is unit-tested in
-milliseconds, without subprocesses or simulators. The fakes implement the capability
+milliseconds, without subprocesses or simulators (run them under the ``simulated_time``
+fixture: the protocols wait on ``capillab.clock``, and on the wall clock those waits are real). The fakes implement the capability
 interfaces of drivers/interfaces.py and nothing else."""
 from __future__ import annotations
 
 import math
 
+from capillab import clock
 from capillab.daq.engine import RunContext
 from capillab.daq.errors import RunFailed
 from capillab.daq.instruments import StopResult
@@ -14,16 +16,12 @@ class FakeRecorder:
     IMAGE_LIMIT = 256.0
 
     def __init__(self):
-        import time
-
-        self.t0 = time.monotonic()
+        self.t0 = clock.now()
         self.samples: dict[str, list] = {}
         self.events: list[tuple] = []
 
     def clock(self) -> float:
-        import time
-
-        return time.monotonic() - self.t0
+        return clock.now() - self.t0
 
     def record(self, stream, t, value):
         self.samples.setdefault(stream, []).append((t, value))

@@ -3,14 +3,14 @@ no error, and silx finds its default plot (issue 28, "Done when")."""
 import h5py
 import pytest
 from conftest import PULL_OFF_FAST
-from test_loaded_machine import RUNS
+from short_runs import RUNS
 from test_nexus_files import nexus_check
 
 from capillab import protocols
 
 pytestmark = pytest.mark.slow
 
-#: the shortest settings that give each analysis what it needs (tests/test_loaded_machine.py's),
+#: the shortest settings that give each analysis what it needs (tests/short_runs.py),
 #: two quick pull-off cycles
 OVERRIDES = {**dict(RUNS),
              "pull-off": {k: v for k, v in (s.split("=", 1) for s in PULL_OFF_FAST[1::2])} | {"cycles": "2"},
@@ -29,6 +29,12 @@ def run_files(tmp_path_factory):
                                          assume_yes=True, overrides=OVERRIDES.get(name, {}), seed=1))
         files[name] = (outcome.run_file, outcome.status, outcome.analysis_error)
     return files
+
+
+@pytest.mark.parametrize("name", list(protocols.PROTOCOLS))
+def test_every_protocol_completes_on_its_simulated_bench(run_files, name):
+    _path, status, error = run_files[name]
+    assert (status, error) == ("completed", None), name
 
 
 @pytest.mark.parametrize("name", list(protocols.PROTOCOLS))

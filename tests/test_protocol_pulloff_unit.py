@@ -8,6 +8,8 @@ from capillab.daq.errors import RunFailed
 from capillab.daq.settings import resolve_settings
 from capillab.protocols.pull_off import PullOff
 
+pytestmark = pytest.mark.usefixtures("simulated_time")
+
 
 def settings(**over):
     base = {"approach_start": 2e-3, "approach_limit": 1e-3, "cycles": 1, "dwell": 0.0,

@@ -170,7 +170,7 @@ class FakeCamera:
         return type("F", (), {"image": np.full((4, 6), 100.0, np.float32), "timestamp": time.monotonic()})()
 
 
-def test_protocol_films_each_cycle_with_the_stage_holding():
+def test_protocol_films_each_cycle_with_the_stage_holding(simulated_time):
     """A dry reference before dispensing, then per cycle a frame at contact and one per
     ``frame_travel`` of the retract while the bridge holds, each with the stage on target."""
     contact = 1.5e-3

@@ -137,7 +137,7 @@ class WorldOperator:
             getattr(self.world, action)(**params)
 
 
-def test_calibrate_flexure_on_polled_sensors_without_a_buffered_input():
+def test_calibrate_flexure_on_polled_sensors_without_a_buffered_input(simulated_time):
     """Roles sensor_z/sensor_x are any DisplacementSensor; without a daq the protocol polls them.
     The recorded readings, analysed as a run, give the world's k_z within 3 sigma."""
     from fakes import FakeInstruments, FakeRecorder

@@ -1,0 +1,27 @@
+"""The shortest settings that still give each protocol's analysis what it needs, for tests that
+run every protocol once on its simulated bench (tests/test_nexus_protocols.py).
+
+They were found on a loaded machine, before the simulated bench had a clock of its own: the
+camera's memory holds 4096 frames, so a slow reader looked at frames older than the stage's
+state (capillary-rise now decides "no contact" only on a frame exposed after the stage was seen
+at the limit), and calibrate-force-sensor piled its loads up when it read blocks faster than real
+time (it now spaces them by the period). On the simulated clock load changes only the wall time;
+`benchmarks/load.py` runs the README's commands beside busy processes.
+"""
+
+#: the shortest settings that still give each analysis what it needs
+RUNS = [
+    ("pull-off", {"cycles": 1, "dwell": 0.05, "approach_speed": 1e-3, "retract_speed": 1e-3, "travel_speed": 5e-3}),
+    ("harmonic", {"frequencies": "50:1000:3", "min_duration": 0.05, "cycles": 3, "settle_cycles": 1}),
+    ("lateral-static", {"shifts": "0um:60um:3", "settle": 0.1, "record_time": 0.1}),
+    ("lateral-dynamic", {"repeats": 1, "record_time": 1.0}),
+    ("calibrate-beam", {"masses": "0,10mg,20mg", "samples": 10, "settle": 0.05}),
+    ("calibrate-shuttle", {"ring_time": 1.0, "force_time": 1.0}),
+    ("calibrate-camera", {"frames": 2}),
+    ("stream", {"duration": 0.2}),
+    ("calibrate-force-sensor", {"steps": 2}),
+    ("afm-pull-off", {"humidities": "50", "cycles": 1, "calibrate": False}),
+    ("calibrate-lever", {"thermal_time": 0.2}),
+    ("acoustic-wire", {"return_sweep": False, "step": 1.2e-3}),
+    ("capillary-rise", {"max_duration": 0.3, "min_record": 0.2, "approach_speed": 5e-3, "reference_frames": 2}),
+]
