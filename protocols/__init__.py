@@ -27,6 +27,7 @@ PROTOCOLS = {
     "contact-angle-hysteresis": "gripper:ContactAngleHysteresis",
     "gripper-feeding": "gripper:GripperFeeding",
     "calibrate-displacement-sensor": "calibrate_displacement_sensor:CalibrateDisplacementSensor",
+    "granular-evaporation": "granular_evaporation:GranularEvaporation",
 }
 
 #: one or two whole sentences per protocol: what it does and what it gives (``capillab
@@ -74,6 +75,9 @@ SUMMARIES = {
                        "angle and Bond number from the side camera (Lambert 2010, sec. 6.2.4).",
     "calibrate-displacement-sensor": "An analog displacement sensor's scale (m/V, an LC-2440) against a "
                                      "referenced stage's encoder; writes a calibration file.",
+    "granular-evaporation": "A slope of partially wet grains drying on a balance, filmed from the side for hours: "
+                            "W(t) from the weight and the fitted drying curve, the slope angle against W and "
+                            "the times and W at which a layer falls (Lambert 2010, sec. 6.8.2).",
 }
 
 

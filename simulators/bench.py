@@ -50,6 +50,9 @@ BENCHES = {
                                 "a substrate, water bridge, back-lit side camera (in-process only)",
     "gripper-feeding": "the same gripper stage over an L23 tank (the liquid and gripper as the run asks), "
                        "back-lit side camera on the hanging drop (in-process only)",
+    "granular-evaporation": "a tray of partially wet sand shaped into a slope on a Mettler Toledo 620 g / 1 mg "
+                            "balance (MT-SICS, pty), back-lit side camera on the heap (in-process); the sand "
+                            "dries and its face falls in layers",
     "stream": "a buffered analog-input card with two channels: a 10 Hz sine (ai0) and an "
               "FT-S270 on the world's bridge (ai1); in-process only (run --sim)",
 }
@@ -206,6 +209,9 @@ class SimulatedBench(BenchFaults):
         if name == "mettler-balance":
             from .balance_bench import single
             return single(cls, listen, host, parts)
+        if name == "granular-evaporation":
+            from .granular_bench import build
+            return build(cls, host, parts)
         wc = dict(world_config or {})
         nominal_beam = wc.pop("nominal_beam_stiffness", PullOffWorldConfig.beam_stiffness)
         wc.setdefault("beam_stiffness", parts.draw("beam_stiffness", nominal_beam))

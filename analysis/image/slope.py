@@ -11,12 +11,13 @@ on a base (a tray) whose top is the lowest free-surface row of the frame:
 - the base row: the median surface row over the columns within 1.5 px of the lowest one
   (columns clear of the heap, past its toe), its uncertainty their robust spread / sqrt(n);
 - the height profile h(x) = base - surface(x) (px, upwards); the crest is the highest column;
-  the slope face is the side of the crest on which the profile falls to the base over the
-  longer run; along it the face runs from where h drops below h_max - delta to where it drops
+  the slope face is the side of the crest on which the profile falls to the base (a side
+  that runs into the frame's edge first is a plateau), over the longer run if both do; along it the face runs from where h drops below h_max - delta to where it drops
   below delta (delta = max(2 px, 5 % of h_max));
 - the angle to the horizontal is fitted over the straight part of the face (the middle 70 %
   between crest point and toe) by a robust line (edges.robust_line); its std from the fit,
-  std(b) = s / sqrt(sum (x - mean)^2), through d(angle) = d(b) / (1 + b^2);
+  std(b) = s / sqrt(sum (x - mean)^2), through d(angle) = d(b) / (1 + b^2), s scaled up by
+  the residuals' autocorrelation (grains and blur make neighbouring columns err together);
 - the crest and toe positions are where the fitted line reaches the crest height and the base,
   with their std from the fit (line-fit prediction variance divided by the slope);
 - the area of the profile is the sum of h over the columns (px^2); its std from the edge
@@ -73,6 +74,24 @@ def profile(img) -> dict:
             "levels": (float(bright), float(dark)), "clear_columns": int(clear.sum())}
 
 
+def _correlation_inflation(res: np.ndarray, sd: float, max_lag: int = 12) -> float:
+    """sqrt(1 + 2 sum rho_k) over the residuals' autocorrelations up to the first that is not
+    positive (the effective number of independent columns, Bayley and Hammersley 1946): grains
+    and blur make neighbouring columns' edges err together, which a fit's std assumes they do
+    not. At least 1."""
+    r = np.clip(res - np.mean(res), -3 * max(sd, 1e-9), 3 * max(sd, 1e-9))
+    var = float(r @ r) / len(r)
+    if var <= 0 or len(r) < 8:
+        return 1.0
+    total = 0.0
+    for k in range(1, min(max_lag, len(r) // 4) + 1):
+        rho = float(r[:-k] @ r[k:]) / (len(r) * var)
+        if rho <= 0:
+            break
+        total += rho
+    return math.sqrt(1.0 + 2.0 * total)
+
+
 def measure_slope(img, pixel_size: float | None = None) -> dict:
     """The slope of one frame (module docstring); a dict of plain numbers (angles in deg)."""
     p = profile(img)
@@ -90,7 +109,12 @@ def measure_slope(img, pixel_size: float | None = None) -> dict:
             j += step
         return j
     left, right = run(-1), run(+1)
-    step = +1 if (right - crest) >= (crest - left) else -1
+    # a side that runs into the frame's edge without reaching the base is a plateau, not a face
+    falls_left, falls_right = left > 0, right < n - 1
+    if falls_left != falls_right:
+        step = +1 if falls_right else -1
+    else:
+        step = +1 if (right - crest) >= (crest - left) else -1
     toe_end = right if step > 0 else left
     idx = np.arange(crest, toe_end + step, step)
     hi = h[idx]
@@ -108,7 +132,8 @@ def measure_slope(img, pixel_size: float | None = None) -> dict:
     y = h[lo + trim: hi_ - trim + 1]
     a, b, sd, _ = robust_line(x, y)
     sxx = float(np.sum((x - x.mean()) ** 2))
-    edge = max(sd, 1e-3)
+    inflation = _correlation_inflation(y - (a + b * x), sd)
+    edge = max(sd, 1e-3) * inflation
     b_std = edge / math.sqrt(sxx) if sxx > 0 else math.inf
     angle = math.degrees(math.atan(abs(b)))
     angle_std = math.degrees(b_std / (1.0 + b * b))

@@ -1,0 +1,228 @@
+"""A slope of partially wet grains drying on a balance (Lambert 2010, sec. 6.8.2, fig. 6.40):
+the water content W = m_water / m_grains against time from the weight, its drying curve, the
+slope angle against W from the side view, and the failures (a layer falling).
+
+Drying curve (the standard one of a porous bed: a constant-rate period, then a falling-rate
+period in which the rate is proportional to the free water content; e.g. Mujumdar, Handbook
+of Industrial Drying, 4th ed. 2014, ch. 1):
+
+    W(t) = W0 - r0 t                                    for t <= t_c,
+    W(t) = W_e + (W_c - W_e) exp(-(t - t_c) / tau)      for t > t_c,
+
+with W_c = W0 - r0 t_c and tau = (W_c - W_e) / r0 (the rate is continuous at W_c); t from
+the wetting. Fitted by least squares (scipy.optimize.least_squares) on (W0, r0, t_c, W_e);
+the stds are the fit's (the Jacobian's covariance scaled by the residual variance, type A) and
+the balance's zero drift (type B: the fit repeated on W shifted by +- drift_std t / m_grains,
+half the difference of the two; a drift is a slope the rate cannot tell from evaporation),
+added in quadrature; derived quantities by first-order propagation through the covariance.
+
+Slope: every frame measured by the image mode ``slope`` (analysis.image.slope); a layer has
+fallen between two consecutive good frames when ``slope_change`` says so. The event lies
+between the two frames: its time is their midpoint, its std the frame interval / sqrt(12)
+(uniform); its W is the drying curve's there, with the curve's std and the rate times the
+time's std. Between failures the face stands still: the angle of each such plateau is the mean
+of its frames, its std the frames' median std (the frames see the same grains: their fit
+errors are not independent, so no 1/sqrt(n)) combined with the scatter of the frames.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .image.slope import SlopeError, measure_slope, slope_change
+
+PARAMS = ("initial_water_content", "rate_water_content", "critical_time", "equilibrium_water_content")
+
+
+def drying_curve(t, w0: float, rate: float, t_c: float, w_e: float) -> np.ndarray:
+    """W at ``t`` s after wetting (module docstring)."""
+    t = np.asarray(t, dtype=float)
+    w_c = w0 - rate * t_c
+    tau = (w_c - w_e) / rate
+    with np.errstate(over="ignore"):
+        falling = w_e + (w_c - w_e) * np.exp(-np.maximum(t - t_c, 0.0) / tau)
+    return np.where(t <= t_c, w0 - rate * t, falling)
+
+
+def _guess(t, w):
+    """A start for the fit: the first fifth's slope; the kink where the line leaves the data."""
+    n = max(5, len(t) // 5)
+    rate = max(-np.polyfit(t[:n], w[:n], 1)[0], 1e-12)
+    best = None
+    for t_c in np.linspace(t[0], t[-1], 25)[1:-1]:
+        w0 = w[0] + rate * t[0]
+        w_c = w0 - rate * t_c
+        w_e = min(w[-1], w_c) - 0.1 * abs(w_c - w[-1]) - 1e-6
+        r = drying_curve(t, w0, rate, t_c, w_e) - w
+        cost = float(r @ r)
+        if best is None or cost < best[0]:
+            best = (cost, [w0, rate, t_c, w_e])
+    return best[1]
+
+
+def _fit(t, w, start):
+    from scipy.optimize import least_squares
+
+    scale = np.array([1e-3, 1e-8, 3600.0, 1e-3])
+
+    def resid(p):
+        return drying_curve(t, *(p * scale)) - w
+    lo = np.array([0.0, 1e-14, 0.0, -1.0]) / scale
+    hi = np.array([1.0, 1.0, 10 * t[-1] + 1.0, 1.0]) / scale
+    x0 = np.clip(np.asarray(start) / scale, lo + 1e-9, hi - 1e-9)
+    sol = least_squares(resid, x0, bounds=(lo, hi), x_scale="jac", method="trf")
+    p = sol.x * scale
+    dof = max(len(t) - 4, 1)
+    s2 = float(sol.fun @ sol.fun) / dof
+    jac = sol.jac / scale[None, :]
+    try:
+        cov = np.linalg.inv(jac.T @ jac) * s2
+    except np.linalg.LinAlgError:
+        cov = np.full((4, 4), np.inf)
+    return p, cov, math.sqrt(s2)
+
+
+def _derived(p) -> np.ndarray:
+    w0, rate, t_c, w_e = p
+    w_c = w0 - rate * t_c
+    return np.array([w_c, (w_c - w_e) / rate])
+
+
+def fit_drying(t, w, grain_mass: float, drift_std: float = 0.0) -> dict:
+    """The drying curve through W(t) (t in s after wetting), with stds (module docstring)."""
+    t, w = np.asarray(t, float), np.asarray(w, float)
+    ok = np.isfinite(t) & np.isfinite(w)
+    t, w = t[ok], w[ok]
+    if len(t) < 8:
+        raise ValueError(f"only {len(t)} water-content samples: at least 8 are needed for the drying curve")
+    p, cov, rms = _fit(t, w, _guess(t, w))
+    shift = drift_std * t / grain_mass
+    p_hi = _fit(t, w + shift, p)[0]
+    p_lo = _fit(t, w - shift, p)[0]
+    type_b = 0.5 * np.abs(p_hi - p_lo)
+    cov_total = cov + np.diag(type_b ** 2)
+    d = _derived(p)
+    jac = np.zeros((2, 4))
+    for i in range(4):
+        step = np.zeros(4)
+        step[i] = 1e-6 * max(abs(p[i]), 1e-12)
+        jac[:, i] = (_derived(p + step) - _derived(p - step)) / (2 * step[i])
+    d_drift = 0.5 * np.abs(_derived(p_hi) - _derived(p_lo))
+    d_std = np.sqrt(np.diag(jac @ cov @ jac.T) + d_drift ** 2)
+    out = {k: float(v) for k, v in zip(PARAMS, p)}
+    out.update({f"{k}_std": float(math.sqrt(cov_total[i, i])) for i, k in enumerate(PARAMS)})
+    out.update({"critical_water_content": float(d[0]), "critical_water_content_std": float(d_std[0]),
+                "falling_rate_time_constant": float(d[1]), "falling_rate_time_constant_std": float(d_std[1]),
+                "rate": float(p[1] * grain_mass), "rate_std": float(math.sqrt(cov_total[1, 1]) * grain_mass),
+                "residual_rms": rms, "samples": int(len(t)),
+                "drift_std_components": {k: float(v) for k, v in zip(PARAMS, type_b)}})
+    out["_covariance"] = cov_total
+    flags = []
+    if p[2] >= t[-1]:
+        flags.append("the run ended before the falling-rate period: W_c, W_e and tau are extrapolated")
+    if p[2] <= t[0]:
+        flags.append("no constant-rate period seen: W0 was below the critical water content")
+    out["flags"] = flags
+    return out
+
+
+def curve_at(fit: dict, t: float) -> tuple[float, float, float]:
+    """W, its std and the rate |dW/dt| at ``t`` s after wetting, from a ``fit_drying`` result."""
+    p = np.array([fit[k] for k in PARAMS])
+    cov = fit["_covariance"]
+    w = float(drying_curve(t, *p))
+    grad = np.zeros(4)
+    for i in range(4):
+        step = np.zeros(4)
+        step[i] = 1e-6 * max(abs(p[i]), 1e-12)
+        grad[i] = (drying_curve(t, *(p + step)) - drying_curve(t, *(p - step))) / (2 * step[i])
+    h = 1.0
+    rate = abs(float(drying_curve(t + h, *p) - drying_curve(t - h, *p))) / (2 * h)
+    return w, float(math.sqrt(max(grad @ cov @ grad, 0.0))), rate
+
+
+def slope_frames(images, times) -> list[dict]:
+    """``measure_slope`` of every frame (angles in deg), with its time; a frame the mode
+    refuses is kept with ``error``."""
+    out = []
+    for img, t in zip(images, times):
+        try:
+            r = measure_slope(img)
+        except SlopeError as exc:
+            out.append({"time": float(t), "error": str(exc)})
+            continue
+        r["time"] = float(t)
+        out.append(r)
+    return out
+
+
+def failures(measured: list[dict]) -> list[dict]:
+    """Layers that fell between consecutive good frames (``slope_change``)."""
+    good = [m for m in measured if "error" not in m]
+    events = []
+    for before, after in zip(good, good[1:]):
+        change = slope_change(before, after)
+        if change["failed"]:
+            dt = after["time"] - before["time"]
+            events.append({"time": 0.5 * (before["time"] + after["time"]), "time_std": dt / math.sqrt(12),
+                           "after_frame_time": after["time"], "before_frame_time": before["time"],
+                           "fallen_area_px2": change["fallen_area_px2"],
+                           "angle_before": before["angle"], "angle_after": after["angle"]})
+    return events
+
+
+def plateaus(measured: list[dict], events: list[dict]) -> list[dict]:
+    """The slope angle between failures (module docstring)."""
+    good = [m for m in measured if "error" not in m]
+    cuts = [e["after_frame_time"] for e in events]
+    groups: list[list[dict]] = [[] for _ in range(len(cuts) + 1)]
+    for m in good:
+        groups[sum(1 for c in cuts if m["time"] >= c)].append(m)
+    out = []
+    for g in groups:
+        if not g:
+            continue
+        angles = np.array([m["angle"] for m in g])
+        stds = np.array([m["angle_std"] for m in g])
+        scatter = float(np.std(angles, ddof=1)) if len(g) > 1 else 0.0
+        out.append({"angle": float(angles.mean()), "angle_std": float(math.hypot(np.median(stds), scatter)),
+                    "frames": len(g), "from_time": g[0]["time"], "to_time": g[-1]["time"]})
+    return out
+
+
+def analyze_run(run) -> dict:
+    """The drying curve, the angle against W and the failures of a ``granular-evaporation``
+    run file (times in s since the wetting, W as a fraction, angles in deg)."""
+    from .runfile import read_frames
+
+    wet, grains = run.events_of("wetting"), run.events_of("grain-mass")
+    if not wet or not grains:
+        raise ValueError("the run has no wetting or grain-mass event: it stopped before drying began")
+    t_w, m_g = wet[0].time, float(grains[0].value)
+    settings = run.meta("settings", {}) or {}
+    drift_std = float(settings.get("balance_drift_std") or 0.0)
+    mass = run.streams["mass"]
+    keep = mass.time >= t_w
+    t = mass.time[keep] - t_w
+    w = (mass.value[keep] - m_g) / m_g
+    fit = fit_drying(t, w, m_g, drift_std)
+    images, times, _ = read_frames(run.path, "camera")
+    measured = slope_frames(images, times - t_w)
+    events = failures(measured)
+    for e in events:
+        w_e, w_std, rate = curve_at(fit, e["time"])
+        e.update(water_content=w_e, water_content_std=math.hypot(w_std, rate * e["time_std"]))
+    steps = plateaus(measured, events)
+    for s in steps:
+        s["water_content_from"] = curve_at(fit, s["from_time"])[0]
+        s["water_content_to"] = curve_at(fit, s["to_time"])[0]
+    bad = [m for m in measured if "error" in m]
+    flags = list(fit["flags"])
+    if bad:
+        flags.append(f"{len(bad)} frame(s) the slope mode refused: {bad[0]['error']}")
+    evaporation = {k: v for k, v in fit.items() if not k.startswith("_") and k != "flags"}
+    return {"grain_mass": m_g, "evaporation": evaporation, "angle_vs_water_content": steps,
+            "failures": events, "frames": len(measured), "flags": flags,
+            "units": {"rate": "kg/s", "rate_water_content": "1/s", "time": "s since wetting",
+                      "angle": "deg", "water_content": "kg water / kg grains"}}
