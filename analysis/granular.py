@@ -13,7 +13,8 @@ with W_c = W0 - r0 t_c and tau = (W_c - W_e) / r0 (the rate is continuous at W_c
 the wetting. Fitted by least squares (scipy.optimize.least_squares) on (W0, r0, t_c, W_e);
 the stds are the fit's (the Jacobian's covariance scaled by the residual variance, type A) and
 the balance's zero drift (type B: the fit repeated on W shifted by +- drift_std t / m_grains,
-half the difference of the two; a drift is a slope the rate cannot tell from evaporation),
+half the difference of the two; a drift is a slope the rate cannot tell from evaporation)
+and the one weighing of the grains (the residual scatter, on the offsets W0, W_c, W_e),
 added in quadrature; derived quantities by first-order propagation through the covariance.
 
 Slope: every frame measured by the image mode ``slope`` (analysis.image.slope); a layer has
@@ -101,6 +102,9 @@ def fit_drying(t, w, grain_mass: float, drift_std: float = 0.0) -> dict:
     p_hi = _fit(t, w + shift, p)[0]
     p_lo = _fit(t, w - shift, p)[0]
     type_b = 0.5 * np.abs(p_hi - p_lo)
+    # the grains were weighed once: that weighing's error (the residual scatter of one reading)
+    # shifts every W alike, the offsets W0 and W_e with it
+    type_b[[0, 3]] = np.hypot(type_b[[0, 3]], rms)
     cov_total = cov + np.diag(type_b ** 2)
     d = _derived(p)
     jac = np.zeros((2, 4))
@@ -109,6 +113,7 @@ def fit_drying(t, w, grain_mass: float, drift_std: float = 0.0) -> dict:
         step[i] = 1e-6 * max(abs(p[i]), 1e-12)
         jac[:, i] = (_derived(p + step) - _derived(p - step)) / (2 * step[i])
     d_drift = 0.5 * np.abs(_derived(p_hi) - _derived(p_lo))
+    d_drift[0] = math.hypot(d_drift[0], rms)
     d_std = np.sqrt(np.diag(jac @ cov @ jac.T) + d_drift ** 2)
     out = {k: float(v) for k, v in zip(PARAMS, p)}
     out.update({f"{k}_std": float(math.sqrt(cov_total[i, i])) for i, k in enumerate(PARAMS)})

@@ -5,7 +5,8 @@ after evaporation), and the change between two frames (the material that fell).
 Per frame, rows down, columns across; the material is dark on a bright back light and stands
 on a base (a tray) whose top is the lowest free-surface row of the frame:
 
-- levels: the back light and the material are the 95th and 5th percentiles of the frame; the
+- levels: the back light and the material are the 95th and 5th percentiles of the frame
+  (of every other pixel of every other row); the
   free surface in each column is the first subpixel crossing from the top of the half-way
   threshold (analysis.image.edges.column_crossings);
 - the base row: the median surface row over the columns within 1.5 px of the lowest one
@@ -56,7 +57,8 @@ def _check(img) -> np.ndarray:
 def profile(img) -> dict:
     """Levels, surface row per column, base row and height profile (px)."""
     img = _check(img)
-    bright, dark = np.percentile(img, 95), np.percentile(img, 5)
+    # the levels from every other pixel of every other row: the same levels, a quarter of the work
+    dark, bright = (float(v) for v in np.percentile(img[::2, ::2], (5, 95)))
     if bright - dark < 0.2 * max(abs(bright), 1e-12):
         raise SlopeError(f"no contrast between back light ({bright:.4g}) and material ({dark:.4g})")
     cols = np.arange(img.shape[1])
