@@ -72,16 +72,39 @@ def test_tare_zero_and_reset(rig):
         bal.zero()
 
 
-def test_sir_streams_at_about_four_lines_a_second(rig):
+def test_sir_streams_and_is_cancelled(rig):
     pan, sim, server, t = rig(mass=0.2)
     bal = MettlerSICS(t, name="bal")
-    t0 = time.monotonic()
     out = bal.stream(5)
-    elapsed = time.monotonic() - t0
     assert len(out) == 5 and all(r.mass == pytest.approx(0.2, abs=5e-6) for r in out)
-    assert 0.8 < elapsed < 2.0                                 # first line at once, then every 0.25 s
     assert not sim.repeating                                   # SI cancelled it
     assert bal.read_mass().mass == pytest.approx(0.2, abs=5e-6)
+
+
+def _simulated(mass=0.2, **cfg):
+    now = [0.0]
+    sim = MTSICSBalanceSim(lambda t: mass, BalanceConfig(**cfg), clock=lambda: now[0],
+                           sleep=lambda s: now.__setitem__(0, now[0] + s))
+    return sim, now
+
+
+def test_sir_lines_come_four_a_second_on_the_balances_clock():
+    """SIR: a line at once, then one every 250 ms until cancelled (OHAUS p. EN-105)."""
+    sim, now = _simulated()
+    first = sim.feed(b"SIR\r\n")
+    assert first.startswith(b"S S ") and first.endswith(b" g\r\n")
+    now[0] = 1.0
+    assert sim.tick().count(b"\r\n") == 4                     # 0.25, 0.5, 0.75, 1.0 s
+    sim.feed(b"SI\r\n")
+    now[0] = 2.0
+    assert sim.tick() == b""
+
+
+def test_no_stable_weight_answers_i_after_the_timeout_on_the_balances_clock():
+    sim, now = _simulated(draught=2e-5)
+    assert sim.feed(b"S\r\n") == b"S I\r\n"
+    assert now[0] == pytest.approx(sim.cfg.stability_timeout)
+    assert sim.feed(b"Z\r\n") == b"Z I\r\n" and sim.feed(b"T\r\n") == b"T I\r\n"
 
 
 def test_overload_underload_and_no_stability(rig):
@@ -98,10 +121,8 @@ def test_overload_underload_and_no_stability(rig):
     sim.set_draught(2e-5)                                      # a door open: never stable
     r = bal.read_mass()
     assert not r.stable
-    t0 = time.monotonic()
     with pytest.raises(CommandRejected, match="not executable"):
         bal.read_mass(stable=True)
-    assert time.monotonic() - t0 == pytest.approx(sim.cfg.stability_timeout, abs=0.4)
     sim.set_draught(0.0)
     sim.make_busy(10.0)
     with pytest.raises(CommandRejected):

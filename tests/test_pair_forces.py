@@ -116,3 +116,24 @@ def test_model_soulie_and_pair_on_the_command_line(capsys):
     assert json.loads(capsys.readouterr().out)["force"] == pytest.approx(-2 * math.pi * R * GAMMA)
     assert main(["model", "pair", "--law", "evolver", "--radius", "1mm", "--volume", "1e-10",
                  "--surface-tension", "0.072", "--gap", "0"]) == 2
+
+
+def test_soulie_validity_is_the_pendular_bridge_up_to_rupture():
+    """The seed gives eq. 6.13 for a pendular bridge, benchmarked in fig. 6.42 from contact
+    (gap = 0) to the rupture; it states no numeric range. Past the rupture the raw law keeps a
+    floor pi gamma R c (c = 0.0018 ln(V/R^3) + 0.078 > 0, an exponential fit's constant), so
+    the library cuts it at D_r: within the range the force is the law, outside it is 0."""
+    from capillab.analysis.pair_forces import soulie
+
+    d_r = lian_rupture_distance(V, 0.0)
+    far = np.array([5.0, 10.0, 30.0]) * d_r
+    c = 0.0018 * math.log(V / R ** 3) + 0.078
+    raw = soulie(R, R, far, V, 0.0, GAMMA)
+    assert raw == pytest.approx(-math.pi * GAMMA * R * c, rel=0.02)       # the floor, not a bridge
+    cut = pair_forces(R, R, far, V, 0.0, GAMMA)
+    assert np.all(cut.force == 0.0) and not cut.bonded.any()
+    inside = np.linspace(0.0, 0.99 * d_r, 9)
+    assert pair_forces(R, R, inside, V, 0.0, GAMMA).force == pytest.approx(soulie(R, R, inside, V, 0.0, GAMMA))
+    # fig. 6.42's case: from contact to the rupture the law falls by more than half
+    f = pair_forces(R, R, [0.0, 0.99 * d_r], V, 0.0, GAMMA).force
+    assert abs(f[1]) < 0.5 * abs(f[0])
