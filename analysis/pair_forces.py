@@ -208,11 +208,16 @@ class PairTable:
         ns = len(self.s)
         js = np.clip((s * (ns - 1)).astype(np.intp), 0, ns - 2)
         ws = np.clip(s * (ns - 1) - js, 0.0, 1.0)
-        f = self.force
+        # the eight corners gathered from the flat table (one take each is several times
+        # cheaper than three-index fancy indexing over a million pairs)
+        flat = self.force.ravel()
+        base = (iq * nt + it) * ns + js
+        step_q, step_t = (iq1 - iq) * (nt * ns), (it1 - it) * ns
         value = 0.0
-        for a, wa in ((iq, 1 - wq), (iq1, wq)):
-            for b, wb in ((it, 1 - wt), (it1, wt)):
-                value = value + wa * wb * ((1 - ws) * f[a, b, js] + ws * f[a, b, js + 1])
+        for dq, wa in ((0, 1 - wq), (step_q, wq)):
+            for dt, wb in ((0, 1 - wt), (step_t, wt)):
+                corner = base + dq + dt
+                value = value + wa * wb * ((1 - ws) * flat.take(corner) + ws * flat.take(corner + 1))
         force = np.where(bonded, value * gamma * rs, 0.0)
         force = np.where(in_q & in_t, force, np.nan)
         return PairForces(force, np.where(in_q & in_t, d_r, np.nan), bonded)
