@@ -192,7 +192,7 @@ class SimulatedBench(BenchFaults):
         if name == "acoustic":
             return cls._acoustic(parts, host)
         if name in ("lateral", "lateral-dry"):
-            return cls._lateral(host, parts, dry=name == "lateral-dry")
+            return cls._lateral(host, parts, dry=name == "lateral-dry", world_config=world_config)
         if name == "afm":
             return cls._afm(host, parts, world_config)
         if name == "force-sensor":
@@ -339,14 +339,16 @@ class SimulatedBench(BenchFaults):
         return bench
 
     @classmethod
-    def _lateral(cls, host, parts, dry: bool):
+    def _lateral(cls, host, parts, dry: bool, world_config=None):
         from .daq_sim import SimulatedVoltageInput
         from .lateral_world import LateralWorld, LateralWorldConfig
 
         k_nominal = LateralWorldConfig.shuttle_stiffness
         k_true = parts.draw("shuttle_stiffness", k_nominal)
-        world = LateralWorld(LateralWorldConfig(liquid=None, shuttle_stiffness=k_true) if dry
-                             else LateralWorldConfig(shuttle_stiffness=k_true))
+        wc = dict(world_config or {})         # pad_radius, gap, ... (LateralWorldConfig's fields)
+        if dry:
+            wc["liquid"] = None
+        world = LateralWorld(LateralWorldConfig(**{**wc, "shuttle_stiffness": k_true}))
         rng = np.random.default_rng(parts.seed + 1)
         scale = 0.3e-3                        # LC-2440 analog output, 0.3 mm/V (+-3 mm on +-10 V)
         scale_x = parts.draw("shuttle_sensor_scale", scale, "lc2440_scale")

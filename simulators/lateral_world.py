@@ -2,8 +2,9 @@
 
 A shuttle (mass m, on two beams of stiffness k_sh) carries the top pad; the bottom pad rides
 on a stage that shifts it by e. The meniscus between the pads pulls the shuttle back with
-the world's own restoring force (simulators.physics_lateral: gamma times the quadrature area
-of the sheared bridge, differentiated numerically) and shears the liquid, whose Couette flow
+the world's own restoring force (simulators.physics_lateral: the minimal surface's, from a
+table of Surface Evolver runs shipped with the package; the analysis's eq. 4.58 is the
+sheared cylinder, which is not a minimal surface) and shears the liquid, whose Couette flow
 (4.49) the world integrates by finite differences in y (N nodes; the analysis uses Chebyshev
 polynomials), advanced with the exact propagator of the linear system (matrix exponential
 over a fixed step, input held over the step) plus the meniscus's nonlinear remainder. The
@@ -60,9 +61,10 @@ class LateralWorld:
         if self.liq:
             R, h, g = cfg.pad_radius, cfg.gap, self.liq.surface_tension
             self._s, self._f, self.kc = physics_lateral.force_table(R, h, g, s_max=4 * R)
+            self.kc_std = physics_lateral.small_shift_stiffness(R, h, g)[1]
             nu, mu, S = self.liq.viscosity / self.liq.density, self.liq.viscosity, math.pi * R * R
         else:
-            self.kc, nu, mu, S = 0.0, 0.0, 0.0, 0.0
+            self.kc, self.kc_std, nu, mu, S = 0.0, 0.0, 0.0, 0.0, 0.0
         dy = cfg.gap / n
         k_tot = ksh + self.kc
         c_struct = 2 * m / cfg.structural_damping_time
@@ -115,7 +117,8 @@ class LateralWorld:
         tau = math.sqrt(m / k_tot)
         self.truth = {"method": physics_lateral.METHOD + "; Couette flow by finite differences in y, "
                                 f"{n} nodes, exact zero-order-hold propagator in blocks",
-                      "lateral_stiffness": self.kc, "tau_c": -1.0 / slow.real, "tau": tau,
+                      "lateral_stiffness": self.kc, "lateral_stiffness_std": self.kc_std,
+                      "tau_c": -1.0 / slow.real, "tau": tau,
                       "tau_d": -1.0 / slow.real / tau, "shuttle_stiffness": ksh, "shuttle_mass": m,
                       "regime": "underdamped" if abs(slow.imag) > 1e-9 else "overdamped"}
 

@@ -49,12 +49,14 @@ def expected_static_slope(truth, k_sh_used):
 
 
 def test_lateral_static_recovers_the_meniscus_stiffness(tmp_path):
-    """Two methods: the world's k_c (quadrature area of the sheared bridge, differentiated) against
-    pi R gamma / h (4.61) in the analysis: measured agreement 2e-7, so 1e-5. The uncalibrated run
+    """Two methods: the world's k_c (the slope at zero shift of its Surface Evolver minimal-surface
+    table) against pi R gamma / h (4.61) in the analysis: the same within the table's uncertainty
+    (measured 8e-5, uncertainty 1.1e-3), eq. 4.61 being exact at small shifts. The uncalibrated run
     (nominal k_sh and sensor scales) measures what those parts predict within 1 % (noise, and
     the law's curvature over the shifts); with the true k_sh it moves towards the truth."""
     a, truth, run_file = run_and_truth(tmp_path, "lateral-static", "shifts=0um:60um:5")
-    assert a["model_lateral_stiffness"] == pytest.approx(truth["lateral_stiffness"], rel=1e-5)
+    assert a["model_lateral_stiffness"] == pytest.approx(truth["lateral_stiffness"],
+                                                         abs=3 * truth["lateral_stiffness_std"])
     assert a["lateral_stiffness"] == pytest.approx(expected_static_slope(truth, a["shuttle_stiffness"]), rel=0.01)
     # the nominal k_sh (3 %) and the two LC-2440 scales (1 % each, x e/shift) dominate (issue 25)
     assert a["lateral_stiffness_std"] < 0.05 * a["lateral_stiffness"]

@@ -72,17 +72,36 @@ def test_pinned_k_b_m_agree_with_the_closed_forms():
     assert b == pytest.approx(kv["damping"], rel=1e-3)
 
 
-def test_lateral_force_from_the_sheared_area():
-    """Lambert 2010 eq. 4.61: small-shift stiffness pi R gamma / h; the full curve against the
-    analysis's integral (4.58) within 0.1 %."""
+def test_lateral_force_is_the_tabulated_minimal_surface():
+    """The world's force is Surface Evolver's minimal surface (simulators/
+    lateral_minimal_surface.json, made by tools/lateral_minimal_surface.py), not eq. 4.58: the
+    small-shift stiffness is pi R gamma / h (4.61) within the table's uncertainty (measured
+    5e-5: exact there, the cylinder's m = 1 Jacobi field being linear along the axis); at
+    large shifts the force falls below eq. 4.58 (measured at s = h: 0.16 % for h/R = 0.1, 8.9 %
+    for h/R = 1); the table's nodes are reproduced, the force is odd and continuous into the
+    ruled-surface far field."""
     R, h, g = 4.7e-3, 0.5e-3, 0.0211
     s, f, k = physics_lateral.force_table(R, h, g, s_max=4 * R)
-    assert k == pytest.approx(math.pi * R * g / h, rel=1e-6)
-    for shift in (0.2e-3, 1e-3, 3e-3):
-        ours = float(np.interp(shift, s, f))
-        theirs = float(lateral.circular_lateral_force(R, h, g, shift))
-        assert ours == pytest.approx(theirs, rel=1e-3)
-        assert ours < 0                                  # opposes the shift
+    k_u = physics_lateral.small_shift_stiffness(R, h, g)[1]
+    assert k == pytest.approx(math.pi * R * g / h, abs=3 * k_u)
+    assert 0 < k_u < 2e-3 * k
+    table = physics_lateral.load_table()
+    j = table["gap_ratio"].index(1.0)
+    for i in (3, 10):
+        x = table["shift_ratio"][i]
+        ours = physics_lateral.minimal_surface_force(1e-3, 1e-3, g, [x * 1e-3])[0]
+        assert ours == pytest.approx(g * 1e-3 * table["force"][j][i], rel=1e-9)
+    thin = physics_lateral.minimal_surface_force(R, 0.1 * R, g, [0.1 * R])[0]
+    assert thin / float(lateral.circular_lateral_force(R, 0.1 * R, g, 0.1 * R)) == pytest.approx(0.9984, abs=1e-3)
+    thick = physics_lateral.minimal_surface_force(R, R, g, [R, -R])
+    assert thick[0] / float(lateral.circular_lateral_force(R, R, g, R)) == pytest.approx(0.911, abs=5e-3)
+    assert thick[1] == pytest.approx(-thick[0], rel=1e-12)
+    edge = 1.2 * h
+    near = physics_lateral.minimal_surface_force(R, h, g, [edge * (1 - 1e-9), edge * (1 + 1e-9)])
+    assert near[1] == pytest.approx(near[0], rel=1e-6)
+    assert np.all(np.diff(f[s > 0]) < 0)                 # the restoring force grows with the shift
+    with pytest.raises(ValueError, match="h/R"):
+        physics_lateral.minimal_surface_force(R, 3 * R, g, [0.0])
 
 
 def test_drop_heights():
