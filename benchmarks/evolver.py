@@ -2,6 +2,7 @@
 tables, exits 1 when it measured nothing (Evolver missing or every run failed).
 
     python benchmarks/evolver.py [--quick]
+    python benchmarks/evolver.py --figure docs/lateral-evolver.png   # fig. 4.29 redrawn
 
 - fig. 4.29: circular pads R = 50 um, h = 70 um, gamma = 0.325 N/m, V = pi R^2 h; force and
   stiffness against shift, beside eq. 4.58 (sheared cylinder), 4.60 (linear) and 4.61;
@@ -25,8 +26,50 @@ from capillab.analysis import lateral, pinned
 from capillab.analysis.errors import ModelError
 
 
+def figure_4_29(path: str) -> int:
+    """Fig. 4.29 redrawn: Evolver force and stiffness against shift (the CLI's schedule, cached)
+    beside eqs. 4.58, 4.60 and 4.61; returns the number of Evolver points drawn."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    R, h, g = 50e-6, 70e-6, 0.325
+    shifts = np.linspace(0, 50e-6, 11)
+    rows = ev.lateral_sweep(ev.Pad("circle", R), h, g, shifts, cache_dir=ev.default_cache_dir())
+    s = np.array([r["shift"] for r in rows]) * 1e6
+    fine = np.linspace(0, 50e-6, 101)
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.6))
+    a.errorbar(s, [-r["force"] * 1e6 for r in rows], [r["force_u"] * 1e6 for r in rows], fmt="o",
+               ms=4, label="Surface Evolver (minimal surface)")
+    a.plot(fine * 1e6, -lateral.circular_lateral_force(R, h, g, fine) * 1e6, "-", label="eq. 4.58")
+    a.plot(fine * 1e6, math.pi * R * g * fine / h * 1e6, "--", label="eq. 4.60")
+    a.set(xlabel="shift s (um)", ylabel="restoring force -F (uN)")
+    a.legend()
+    b.errorbar(s, [r["stiffness"] for r in rows], [r["stiffness_u"] for r in rows], fmt="o", ms=4,
+               label="Surface Evolver, -dF/ds")
+    d = 1e-9
+    k458 = -(lateral.circular_lateral_force(R, h, g, fine + d) - lateral.circular_lateral_force(R, h, g, fine - d)) / (2 * d)
+    b.plot(fine * 1e6, k458, "-", label="-d(eq. 4.58)/ds")
+    b.axhline(lateral.circular_lateral_stiffness(R, h, g), ls="--", color="C2", label="eq. 4.61")
+    b.set(xlabel="shift s (um)", ylabel="lateral stiffness (N/m)")
+    b.legend()
+    fig.suptitle("Lambert 2010 fig. 4.29: R = 50 um, h = 70 um, gamma = 0.325 N/m, V = pi R^2 h", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    for r in rows:
+        print(f"fig. 4.29 figure: s {r['shift'] * 1e6:5.1f} um  F {r['force'] * 1e6:9.4f} +- "
+              f"{r['force_u'] * 1e6:.1g} uN  k {r['stiffness']:.4f} +- {r['stiffness_u']:.1g} N/m")
+    print(f"wrote {path}")
+    return len(rows)
+
+
 def main(argv=None) -> int:
-    quick = "--quick" in (argv if argv is not None else sys.argv[1:])
+    argv = list(argv if argv is not None else sys.argv[1:])
+    if "--figure" in argv:
+        path = argv[argv.index("--figure") + 1]
+        return 0 if figure_4_29(path) else 1
+    quick = "--quick" in argv
     fine = ev.Schedule(segments=8, levels=3 if quick else 4, timeout=600)
     measured = 0
     seconds = []
