@@ -37,6 +37,12 @@ halves the edges): with three levels or more, Richardson extrapolation with the 
 the uncertainty is the size of that correction, and never less than the order-2 one
 (the difference of the last two levels over 3), which is all two levels give.
 
+A tip (``Tip(radial, axial, theta)``: a sphere or an ellipsoid of revolution, tilted by the
+seed's angle u, sec. 4.4.1) is a constraint whose wetted cap is meshed, its facets carrying the
+wetting tension -gamma cos(theta); its force is the energy's gap difference only (no contact
+ring to take the pressure + tension terms on), converged by conjugate-gradient sweeps. The
+sphere/sphere bridge of fig. 6.42 is a sphere over a 90 deg plane by mirror symmetry.
+
 Results may be cached on disk (``cache_dir``), keyed by the datafile, the script and the
 program's version, so a report or a campaign does not pay twice.
 """
@@ -55,7 +61,7 @@ import numpy as np
 
 from .errors import ModelError, SolverFailed
 
-__all__ = ["Pad", "Plane", "Bridge", "Schedule", "Estimate", "EvolverResult", "EvolverMissing",
+__all__ = ["Pad", "Plane", "Tip", "Bridge", "Schedule", "Estimate", "EvolverResult", "EvolverMissing",
            "find_evolver", "evolve", "lateral_sweep", "datafile", "default_cache_dir"]
 
 DEBIAN_PACKAGE = "evolver-nox"
@@ -106,13 +112,54 @@ class Plane:
 
 
 @dataclass(frozen=True)
+class Tip:
+    """A tip: an ellipsoid of revolution with semi-axes ``radial`` (a) and ``axial`` (c), a
+    sphere when they are equal (apex radius a^2 / c), wetted with ``contact_angle`` (radians,
+    0 allowed). As the upper solid its lowest point sits at the gap above the plane, at
+    x = shift; the tilt turns its axis towards +x about that point's y line (the seed's angle
+    u, Lambert 2010 sec. 4.4.1, fig. 4.42)."""
+
+    radial: float
+    axial: float
+    contact_angle: float = 0.0
+
+    def __post_init__(self):
+        for name in ("radial", "axial"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ModelError(f"tip semi-axis {name} must be positive, got {v!r}")
+        if not (0 <= self.contact_angle < math.pi / 2):
+            raise ModelError(f"tip contact angle must lie in [0, 90) deg, got "
+                             f"{math.degrees(self.contact_angle):g} deg")
+
+    def frame(self, gap: float, shift: float, tilt: float) -> tuple[float, float]:
+        """The centre (xc, zc) that puts the tilted tip's lowest point at (shift, gap): the
+        support of the ellipsoid along z is sqrt(a^2 sin^2 u + c^2 cos^2 u)."""
+        a, c, st, ct = self.radial, self.axial, math.sin(tilt), math.cos(tilt)
+        d = math.sqrt((a * st) ** 2 + (c * ct) ** 2)
+        return shift - st * ct * (a * a - c * c) / d, gap + d
+
+    def height(self, x, y, gap: float, shift: float, tilt: float):
+        """z of the tip's lower surface above (x, y) (the lower root of its quadratic in z)."""
+        a, c, st, ct = self.radial, self.axial, math.sin(tilt), math.cos(tilt)
+        xc, zc = self.frame(gap, shift, tilt)
+        X = np.asarray(x, float) - xc
+        Y = np.asarray(y, float)
+        # (ct X - st W)^2 / a^2 + Y^2 / a^2 + (st X + ct W)^2 / c^2 = 1, W = z - zc
+        qa = st * st / a ** 2 + ct * ct / c ** 2
+        qb = 2 * X * st * ct * (1 / c ** 2 - 1 / a ** 2)
+        qc = (ct * X) ** 2 / a ** 2 + Y * Y / a ** 2 + (st * X) ** 2 / c ** 2 - 1
+        return zc + (-qb - np.sqrt(np.maximum(qb * qb - 4 * qa * qc, 0.0))) / (2 * qa)
+
+
+@dataclass(frozen=True)
 class Bridge:
     """A bridge of ``volume`` between ``lower`` (at z = 0, centred on the z axis) and ``upper``
     (centre at (shift, 0, gap), tilted by ``tilt`` rad about y). SI units; gravity along -z when
     ``density`` > 0."""
 
     lower: Pad | Plane
-    upper: Pad | Plane
+    upper: Pad | Plane | Tip
     gap: float
     volume: float
     surface_tension: float
@@ -120,22 +167,33 @@ class Bridge:
     tilt: float = 0.0
     density: float = 0.0
     gravity: float = 9.81
+    pressure: float | None = None       # Pa: a body at this pressure, ``volume`` its first guess
 
     def __post_init__(self):
-        for name in ("gap", "volume", "surface_tension"):
+        for name in ("volume", "surface_tension"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ModelError(f"{name.replace('_', ' ')} must be positive, got {v!r}")
-        for name in ("shift", "tilt", "density", "gravity"):
+        for name in ("gap", "shift", "tilt", "density", "gravity"):
             if not math.isfinite(getattr(self, name)):
                 raise ModelError(f"{name} must be finite")
         if abs(self.tilt) >= math.radians(60):
             raise ModelError(f"tilt must lie within +-60 deg, got {math.degrees(self.tilt):g} deg")
         if self.density < 0:
             raise ModelError("density must not be negative")
+        if isinstance(self.upper, Tip) and (not isinstance(self.lower, Plane) or self.density):
+            raise ModelError("a tip bridges to a plane with a contact angle, without gravity")
+        if isinstance(self.lower, Tip):
+            raise ModelError("a tip is the upper solid")
+        if self.pressure is not None and not math.isfinite(self.pressure):
+            raise ModelError("pressure must be finite")
+        if self.gap < 0 or (self.gap == 0 and not isinstance(self.upper, Tip)):
+            raise ModelError(f"gap must be positive (zero only under a tip), got {self.gap!r}")
 
     @property
     def length_scale(self) -> float:
+        if isinstance(self.upper, Tip):
+            return self.volume ** (1 / 3)
         for s in (self.upper, self.lower):
             if isinstance(s, Pad):
                 return s.scale
@@ -299,6 +357,8 @@ def datafile(bridge: Bridge, schedule: Schedule = Schedule(),
     with a contact angle is a constraint (1 lower, 10 upper) on which the contact line slides.
     The upper solid's plane carries the content integral int z dx dy of the wetted region and,
     with gravity, its energy integral bond int z^2/2 dx dy (line integrals, Green's theorem)."""
+    if isinstance(bridge.upper, Tip):
+        return _tip_datafile(bridge, schedule, fd)
     L = bridge.length_scale
     h = bridge.gap / L
     s = bridge.shift / L
@@ -418,16 +478,131 @@ def datafile(bridge: Bridge, schedule: Schedule = Schedule(),
     return "\n".join(lines) + "\n", _script(schedule, fd, isinstance(upper, Pad)), L
 
 
-def _script(sc: Schedule, fd: tuple[str, ...], upper_pad: bool) -> str:
+def _tip_constraint(tip: Tip, bridge: Bridge, L: float) -> list[str]:
+    """Constraint 20, the tilted ellipsoid in units of L; its centre follows the gap and shift
+    parameters (xc = shift - kx, zc = gap + kz, from Tip.frame at zero gap and shift)."""
+    xc0, zc0 = tip.frame(0.0, 0.0, bridge.tilt)
+    a2, c2 = _f((tip.radial / L) ** 2), _f((tip.axial / L) ** 2)
+    X, W = f"(x - shift - ({_f(xc0 / L)}))", f"(z - gap - {_f(zc0 / L)})"
+    u = f"(cos(tilt)*{X} - sin(tilt)*{W})"
+    w = f"(sin(tilt)*{X} + cos(tilt)*{W})"
+    return ["constraint 20", f"formula: ({u}^2 + y^2)/{a2} + {w}^2/{c2} = 1", ""]
+
+
+def _tip_datafile(bridge: Bridge, schedule: Schedule, fd: tuple[str, ...]) -> tuple[str, str, float]:
+    """A meniscus between a plane (contact angle, constraint 1 with its wetting line integral)
+    and a tip (constraint 20). The tip's wetted cap is meshed: facets on the constraint with
+    the tension gamma_SL - gamma_SV = -gamma cos(theta) (Young-Dupre, Lambert 2010 eq. 4.3),
+    so the body's volume and the wetting energy need no line integral on the curved solid.
+    Start: a column of radius r0 holding the volume under the tip, rings up to the tip."""
+    tip, lower = bridge.upper, bridge.lower
+    L = bridge.length_scale
+    h, s, V, n = bridge.gap / L, bridge.shift / L, bridge.volume / L ** 3, schedule.segments
+    scaled = Tip(tip.radial / L, tip.axial / L, tip.contact_angle)
+    phi = 2 * math.pi * np.arange(n) / n
+
+    def ring(r):
+        x, y = s + r * np.cos(phi), r * np.sin(phi)
+        return np.c_[x, y, scaled.height(x, y, h, s, bridge.tilt)]
+
+    def held(r):      # volume under the tip inside radius r (polar midpoint rule)
+        rr = (np.arange(16) + 0.5) / 16 * r
+        pp = 2 * math.pi * (np.arange(32) + 0.5) / 32
+        R_, P_ = np.meshgrid(rr, pp)
+        z = scaled.height(s + R_ * np.cos(P_), R_ * np.sin(P_), h, s, bridge.tilt)
+        return float(np.sum(z * R_) * (r / 16) * (2 * math.pi / 32))
+
+    from scipy.optimize import brentq
+
+    r0 = brentq(lambda r: held(r) - V, 1e-6, 50.0)
+    top = ring(r0)
+    m = max(2, int(round(float(np.mean(top[:, 2])) / (2 * math.pi * r0 / n))))
+    rings = [np.c_[top[:, :2], np.zeros(n)]] + [None] * (m - 1) + [top]
+    for j in range(1, m):
+        rings[j] = (1 - j / m) * rings[0] + (j / m) * top
+    rings += [ring(r0 / 2)]
+    apex = np.array([[s, 0.0, float(scaled.height(s, 0.0, h, s, bridge.tilt))]])
+    c1 = math.cos(lower.contact_angle)
+    lines = ["// capillab.analysis.evolver: a meniscus under a tip (Lambert 2010, sec. 4.4.1)",
+             f"PARAMETER gap = {_f(h)}", f"PARAMETER shift = {_f(s)}",
+             f"PARAMETER tilt = {_f(bridge.tilt)}",
+             f"PARAMETER ztop = {_f(max(float(np.mean(top[:, 2])), 1e-3))}",
+             "constraint_tolerance 1e-12", "",
+             "constraint 1", "formula: z = 0", "energy:", "e1: 0", f"e2: {_f(-c1)}*x", "e3: 0", "",
+             *_tip_constraint(tip, bridge, L)]
+    return "\n".join(lines + _tip_mesh(rings, apex, n, m, -math.cos(tip.contact_angle), bridge, V, L)) + "\n", \
+        _script(schedule, fd, None), L
+
+
+def _tip_mesh(rings, apex, n, m, cap_tension, bridge, V, L) -> list[str]:
+    """Vertices, edges, facets and body of the tip meniscus: rings 0..m the liquid-vapour
+    surface (0 on the plane, m the contact line on the tip), ring m + 1 and the apex the cap."""
+    on = {0: " constraint 1", m: " constraint 20", m + 1: " constraint 20"}
+    lines, vid, k = ["vertices"], {}, 1
+    for j, rg in enumerate(rings):
+        for i in range(n):
+            lines.append(f"{k} {_f(rg[i, 0])} {_f(rg[i, 1])} {_f(rg[i, 2])}{on.get(j, '')}")
+            vid[j, i] = k
+            k += 1
+    lines.append(f"{k} {_f(apex[0, 0])} {_f(apex[0, 1])} {_f(apex[0, 2])} constraint 20")
+    centre = k
+    lines += ["", "edges"]
+    eid, k = {}, 1
+
+    def add(a, b, tail=""):
+        nonlocal k
+        lines.append(f"{k} {a} {b}{tail}")
+        eid[a, b] = k
+        k += 1
+
+    for j in range(m + 2):
+        for i in range(n):
+            add(vid[j, i], vid[j, (i + 1) % n], on.get(j, ""))
+    for j in range(m):
+        for i in range(n):
+            add(vid[j, i], vid[j + 1, i])
+            add(vid[j, i], vid[j + 1, (i + 1) % n])
+    for i in range(n):
+        add(vid[m, i], vid[m + 1, i], " constraint 20")
+        add(vid[m, i], vid[m + 1, (i + 1) % n], " constraint 20")
+        add(vid[m + 1, i], centre, " constraint 20")
+
+    def e(a, b):
+        return str(eid[a, b]) if (a, b) in eid else f"-{eid[b, a]}"
+
+    lines += ["", "faces"]
+    k, cap = 1, f" constraint 20 tension {_f(cap_tension)}"
+    for j in range(m + 1):
+        tail = cap if j == m else ""
+        for i in range(n):
+            a, b = vid[j, i], vid[j, (i + 1) % n]
+            c, d = vid[j + 1, (i + 1) % n], vid[j + 1, i]
+            lines.append(f"{k} {e(a, b)} {e(b, c)} {e(c, a)}{tail}")
+            lines.append(f"{k + 1} {e(a, c)} {e(c, d)} {e(d, a)}{tail}")
+            k += 2
+    for i in range(n):
+        a, b = vid[m + 1, i], vid[m + 1, (i + 1) % n]
+        lines.append(f"{k} {e(a, b)} {e(b, centre)} {e(centre, a)}{cap}")
+        k += 1
+    fixed = (f"pressure {_f(bridge.pressure * L / bridge.surface_tension)}" if bridge.pressure is not None
+             else f"volume {_f(V)}")
+    return lines + ["", "bodies", f"1 {' '.join(str(f) for f in range(1, k))} {fixed}", ""]
+
+
+def _script(sc: Schedule, fd: tuple[str, ...], upper_pad: bool | None) -> str:
     """Evolver commands: per level, converge, report, dump the mesh, finite differences."""
+    # under a tip the wetted cap's vertices move only along the solid, where Newton steps on
+    # the normal motions cannot reach them: conjugate-gradient sweeps converge it instead
+    seek, steps, tol = (("hessian_seek", sc.hessian_steps, sc.tolerance) if upper_pad is not None
+                        else ("g 25", 8 * sc.hessian_steps, max(sc.tolerance, 1e-10)))
     out = [
         "quiet on;", "conj_grad on;", "hessian_normal on;", "lev := 0;", "conv_ok := 0;",
         # Newton steps on the normal motions only: the tangential ones are nearly singular
         # and, once free, let the mesh creep (the vertices slide, the discrete area falls)
         "cl_polish := { local olde; local it; it := 0; olde := 1e300;",
-        f"  while (abs(olde - total_energy) > {sc.tolerance!r}*abs(total_energy) and it < {sc.hessian_steps}) do",
-        "  { olde := total_energy; hessian_seek; it := it + 1 };",
-        f"  conv_ok := (abs(olde - total_energy) <= {10 * sc.tolerance!r}*abs(total_energy)) }}",
+        f"  while (abs(olde - total_energy) > {tol!r}*abs(total_energy) and it < {steps}) do",
+        f"  {{ olde := total_energy; {seek}; it := it + 1 }};",
+        f"  conv_ok := (abs(olde - total_energy) <= {10 * tol!r}*abs(total_energy)) }}",
         f"cl_converge := {{ g {sc.gradient_steps}; cl_polish }}",
         "cl_mesh := { foreach vertex vv do printf \"V %d %.17g %.17g %.17g\\n\", vv.id, vv.x, vv.y, vv.z;",
         "  foreach vertex vv where " + ("on_boundary 2" if upper_pad else "on_constraint 10")
@@ -439,6 +614,10 @@ def _script(sc: Schedule, fd: tuple[str, ...], upper_pad: bool) -> str:
     # a perturbation carries the whole mesh along (a shear for the shift, a stretch for the
     # gap), so that the first row of facets is not torn when the rim moves
     move = {"shift": ("x", "x + ({d})*z/gap"), "gap": ("z", "z*(gap + ({d}))/gap")}
+    if upper_pad is None:
+        # under a tip (the gap may be 0): the cap moves with the tip, the liquid-vapour
+        # vertices in proportion to their height up to the contact line's (ztop)
+        move = {"shift": ("x", "x + ({d})*minimum(1, z/ztop)"), "gap": ("z", "z + ({d})*minimum(1, z/ztop)")}
     for name in fd:
         coord, expr = move[name]
         step = [f"set vertex {coord} {expr.format(d=d)} where not fixed; {name} := {name} + ({d}); "
@@ -450,7 +629,8 @@ def _script(sc: Schedule, fd: tuple[str, ...], upper_pad: bool) -> str:
             f"  {step[2]}",
             f"  printf \"D {name} %d %.17g %.17g %.17g %.17g\\n\", lev, ep, em, total_energy, {sc.delta!r} }}",
         ]
-    per_level = "cl_converge; cl_report; cl_mesh; " + " ".join(f"fd_{n};" for n in fd)
+    per_level = ("cl_converge; cl_report; " + ("cl_mesh; " if upper_pad is not None else "")
+                 + " ".join(f"fd_{n};" for n in fd))
     out += ["lev := 0;", per_level]
     for lvl in range(1, sc.levels):
         out += [f"lev := {lvl}; r; u; V; V; u;", per_level]
@@ -568,6 +748,8 @@ def evolve(bridge: Bridge, schedule: Schedule = Schedule(), fd: tuple[str, ...] 
     for name in fd:
         if name not in ("shift", "gap"):
             raise ModelError(f"finite differences are taken in shift or gap, not {name!r}")
+    if isinstance(bridge.upper, Tip) and "gap" not in fd:
+        fd = ("gap", *fd)
     text, script, L = datafile(bridge, schedule, tuple(fd))
     g = bridge.surface_tension
     key = None
@@ -587,7 +769,11 @@ def evolve(bridge: Bridge, schedule: Schedule = Schedule(), fd: tuple[str, ...] 
     h, s = bridge.gap / L, bridge.shift / L
     centre = (s, 0.0, h)
     normal = (-math.sin(bridge.tilt), 0.0, math.cos(bridge.tilt))
-    forces = [mesh_forces(mm, lv[2], G, centre, normal) for mm, lv in zip(meshes, levels)]
+    if isinstance(bridge.upper, Tip):
+        # no contact-line ring to take the pressure + tension terms on: the force is -dE/dh
+        forces = [{"tension": np.full(3, math.nan), "laplace": np.full(3, math.nan)} for _ in levels]
+    else:
+        forces = [mesh_forces(mm, lv[2], G, centre, normal) for mm, lv in zip(meshes, levels)]
     fE, fF, fP = g * L * L, g * L, g / L
 
     def est(vals, factor):
