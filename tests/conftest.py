@@ -77,3 +77,29 @@ def pull_off_ten_cycles(tmp_path_factory):
         truth = json.loads(f.attrs["simulation_truth"])
         frames = f["images/camera/frames"].shape
     return r["analysis"], truth, frames, time.monotonic() - t0, r["run_file"]
+
+
+TESTS = Path(__file__).parent
+
+
+def pytest_collection_modifyitems(config, items):
+    """Spread the tests over the xdist workers one by one (``--dist loadgroup``), except those
+    sharing a costly fixture: the tests that use a module- or session-scoped fixture of this
+    suite go to one worker together, so the fixture is made once (whole files to a worker
+    balanced badly: a few files hold most of the suite's CPU)."""
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        if info is None:
+            continue
+        groups = []
+        for name in info.names_closure:
+            defs = info.name2fixturedefs.get(name) or ()
+            for d in defs[-1:]:
+                where = Path(getattr(d.func, "__code__", None).co_filename) if hasattr(d.func, "__code__") else None
+                if d.scope in ("module", "session") and where is not None and TESTS in where.parents:
+                    groups.append((d.scope, f"{d.scope}:{where.name}:{name}" if d.scope == "session"
+                                   else f"module:{item.module.__name__}"))
+        if groups:
+            # a session fixture outranks a module's: the broadest sharing decides the worker
+            groups.sort(key=lambda g: g[0] != "session")
+            item.add_marker(pytest.mark.xdist_group(name=groups[0][1]))
