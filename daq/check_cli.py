@@ -10,9 +10,14 @@ def cmd_check(args) -> int:
 
     sim = None
     if args.sim:
-        from capillab.simulators.bench import BENCHES, SimulatedBench
+        from capillab.simulators.bench import BENCHES, INSTRUMENTS, SimulatedBench
 
         from .bench import check_bench
+        from .errors import unknown_name
+
+        if args.sim not in BENCHES and args.sim not in INSTRUMENTS:
+            raise unknown_name("simulated bench", args.sim, [*BENCHES, *INSTRUMENTS], "capillab sim list",
+                               key="--sim")
 
         # a bench as 'run --sim' has it (in-process, its own clock); one instrument served alone
         sim = SimulatedBench.start(args.sim, in_process=args.sim in BENCHES)

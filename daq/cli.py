@@ -7,12 +7,13 @@ from __future__ import annotations
 
 import argparse
 import logging
+import re
 import sys
 import textwrap
 
 from capillab import __version__
 
-from .errors import ConfigError
+from .errors import ConfigError, unknown_name
 
 log = logging.getLogger("capillab")
 
@@ -23,7 +24,30 @@ class UsageError(Exception):
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
-        raise UsageError(f"{self.prog}: {message}")
+        raise UsageError(f"{self.prog}: {_suggest(self, message)}")
+
+
+_CHOICE = re.compile(r"argument (\S+): invalid choice: '([^']*)' \(choose from (.*)\)$")
+_UNKNOWN = re.compile(r"unrecognized arguments: (.*)$")
+
+
+def _suggest(parser: argparse.ArgumentParser, message: str) -> str:
+    """argparse's message with a did-you-mean: a mistyped sub-command or choice names the
+    closest one (``unknown command 'rnu' (did you mean 'run'?)``), a mistyped option the
+    closest option of that command."""
+    m = _CHOICE.search(message)
+    if m:
+        arg, choices = m.group(1), re.findall(r"'([^']*)'", m.group(3))
+        if arg.startswith("-"):
+            return unknown_name("value", m.group(2), choices, key=arg).problems[0]
+        return unknown_name("command" if arg.endswith("command") else arg.lower(), m.group(2), choices).problems[0]
+    m = _UNKNOWN.search(message)
+    if m:
+        options = [o for a in parser._actions for o in a.option_strings if o.startswith("--")]
+        first = m.group(1).split()[0]
+        if first.startswith("-"):
+            return unknown_name("option", first.split("=")[0], options).problems[0]
+    return message
 
 
 class _RunParser(_Parser):
@@ -99,7 +123,7 @@ def cmd_protocols(args) -> int:
         try:
             cls = protocols.load(name)
         except KeyError:
-            raise ConfigError(f"unknown protocol {name!r} (known: {', '.join(protocols.PROTOCOLS)})") from None
+            raise unknown_name("protocol", name, protocols.PROTOCOLS) from None
         print(f"{name}  (simulated bench: {cls.BENCH})")
         text = protocols.summary(name, cls)
         if text:
@@ -177,13 +201,26 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _leaf_parser(parser: argparse.ArgumentParser, args) -> argparse.ArgumentParser:
+    """The (sub-)parser of the command given, so an unknown option is matched against that
+    command's options."""
+    while True:
+        subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        chosen = getattr(args, subs[0].dest, None) if subs else None
+        if chosen not in (subs[0].choices if subs else {}):
+            return parser
+        parser = subs[0].choices[chosen]
+
+
 def main(argv=None) -> int:
     if (sys.argv[1:] if argv is None else list(argv)) == ["--version"]:
         print(f"capillab {__version__}")        # before the sub-commands' modules load
         raise SystemExit(0)                     # as argparse's version action does
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
+        if extra:
+            _leaf_parser(parser, args).error(f"unrecognized arguments: {' '.join(extra)}")
         level = logging.WARNING if args.quiet else (logging.DEBUG if args.verbose else logging.INFO)
         logging.basicConfig(level=level, format="capillab: %(message)s", stream=sys.stderr)
         if not args.command:

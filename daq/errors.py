@@ -15,3 +15,19 @@ class RunAborted(Exception):
 
 class RunFailed(Exception):
     """The experiment could not go on (interlock, instrument, protocol check)."""
+
+
+def unknown_name(what: str, name: str, known, listed_by: str = "", key: str = "") -> ConfigError:
+    """One line for a mistyped name: the closest known one when there is one (``unknown
+    protocol 'pul-off' (did you mean 'pull-off'?)``), else every known name."""
+    import difflib
+
+    known = [str(k) for k in known]
+    near = difflib.get_close_matches(str(name), known, n=1, cutoff=0.6)
+    if near:
+        hint = f"did you mean {near[0]!r}?"
+    else:
+        hint = f"known: {', '.join(known)}"
+    if listed_by:
+        hint += f"{' ' if near else '; '}'{listed_by}' lists them"
+    return ConfigError(f"{key + ': ' if key else ''}unknown {what} {name!r} ({hint})")

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .bench import BenchConfig, check_bench, check_roles
-from .errors import ConfigError
+from .errors import ConfigError, unknown_name
 from .operator import AutoOperator, Operator, SimulatedOperator, TerminalOperator, WorldOperator
 
 log = logging.getLogger("capillab")
@@ -71,7 +71,7 @@ def load_protocol(name: str):
     try:
         return protocols.load(name)
     except KeyError:
-        raise ConfigError(f"protocol: unknown protocol {name!r} (known: {', '.join(protocols.PROTOCOLS)})") from None
+        raise unknown_name("protocol", name, protocols.PROTOCOLS, "capillab protocols", key="protocol") from None
 
 
 def check_bench_file(path: str) -> BenchConfig:

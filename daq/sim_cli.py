@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import sys
 
-from .errors import ConfigError
+from .errors import ConfigError, unknown_name
 
 #: the last line of the bench file ``sim serve`` prints: a reader has the whole file once it sees it
 END_OF_BENCH_FILE = "# end of bench file\n"
@@ -49,7 +49,7 @@ def cmd_sim(args) -> int:
     import threading
 
     if args.name not in BENCHES and args.name not in INSTRUMENTS:
-        raise ConfigError(f"unknown bench or instrument {args.name!r} (see 'capillab sim list')")
+        raise unknown_name("bench or instrument", args.name, [*BENCHES, *INSTRUMENTS], "capillab sim list")
     if args.listen and args.name in BENCHES:
         raise ConfigError("--listen serves one instrument; a bench picks its own ports")
     try:
