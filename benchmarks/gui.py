@@ -60,10 +60,7 @@ class _Ctx:
         pass
 
 
-def acquire(ctx, rate: float, stop: threading.Event, stats: dict, camera_fps: float = 25.0):
-    from capillab.simulators.camera_sim import SimulatedCamera
-
-    cam = SimulatedCamera()
+def acquire(ctx, cam, rate: float, stop: threading.Event, stats: dict, camera_fps: float = 25.0):
     block = int(rate / 100)                  # 10 ms blocks, as the harmonic protocol's
     n = 0
     next_frame = time.monotonic()
@@ -106,7 +103,11 @@ def main(argv=None) -> int:
     win.source = src
     stop = threading.Event()
     stats: dict = {}
-    acq = threading.Thread(target=acquire, args=(ctx, args.rate, stop, stats), daemon=True)
+    from capillab.simulators.camera_sim import SimulatedCamera
+
+    cam = SimulatedCamera()
+    cam.grab()          # the first frame renders the scene (seconds): before the clock starts
+    acq = threading.Thread(target=acquire, args=(ctx, cam, args.rate, stop, stats), daemon=True)
     lateness = []
     probe = QtCore.QTimer()
     probe.setInterval(5)

@@ -14,6 +14,7 @@ import textwrap
 from capillab import __version__
 
 from .errors import ConfigError, unknown_name
+from .quantity_text import format_number, format_value, readable
 
 log = logging.getLogger("capillab")
 
@@ -105,9 +106,9 @@ def report(args, outcome) -> int:
             out["analysis_error"] = outcome.analysis_error
         print_json(out)
     else:
+        if outcome.reason:        # the root cause first, in one line
+            print(f"capillab: run {outcome.status}: {readable(outcome.reason)}", file=sys.stderr)
         print(outcome.run_file)
-        if outcome.reason:
-            print(f"run {outcome.status}: {outcome.reason}", file=sys.stderr)
         if outcome.analysis is not None:
             print(outcome.protocol_cls.summary(outcome.analysis))
         if outcome.analysis_error:
@@ -130,11 +131,18 @@ def cmd_protocols(args) -> int:
             print(textwrap.fill(text, width=96, initial_indent="    ", subsequent_indent="    ",
                                 break_on_hyphens=False))
         for key, spec in cls.SETTINGS.items():
-            default = "(from the bench)" if spec.default is None else spec.default
-            unit = f" {spec.unit}" if spec.unit and spec.default is not None else ""
-            print(f"    {key:<20} {str(default) + unit:<22} {spec.help}")
+            print(f"    {key:<20} {_default_text(spec):<22} {readable(spec.help)}")
         print()
     return 0
+
+
+def _default_text(spec) -> str:
+    """A setting's default as people read it (``200 um/s``, ``500 ms``), or where it comes from."""
+    if spec.default is None:
+        return "(from the bench)"
+    if isinstance(spec.default, (bool, str, int)) or not spec.unit:
+        return format_number(spec.default) if isinstance(spec.default, float) else str(spec.default)
+    return format_value(spec.default, spec.unit)
 
 
 # --- parser ------------------------------------------------------------------------------------

@@ -27,6 +27,7 @@ from .errors import ConfigError, RunAborted, RunFailed
 from .interlocks import Interlocks
 from .operator import AutoOperator, Operator
 from .progress import plan_eta
+from .quantity_text import readable
 from .recorder import RunRecorder
 from .watchdog import SampleWatchdog
 
@@ -107,6 +108,10 @@ class RunContext:
             self.event(EventKind.INVALID_SAMPLE, detail=f"{stream} {values[i]}", t=ti)
         self._invalid_run[stream] = run if bad[-1] else 0
 
+    def stream_units(self) -> dict[str, str]:
+        """stream -> SI unit, from the protocol's streams."""
+        return self.protocol.streams() if self.protocol is not None else {}
+
     def _source(self, stream: str) -> str:
         role = (self.protocol.SOURCES if self.protocol is not None else {}).get(stream)
         return f" from {self.instruments.describe(role)}" if role else ""
@@ -116,7 +121,8 @@ class RunContext:
         if hit is None:
             return
         limit, t_cross, value = hit
-        self.trip(f"interlock: {stream}{self._source(stream)} {value:.4g} outside {limit.describe()}",
+        unit = self.stream_units().get(stream, "")
+        self.trip(f"interlock: {stream}{self._source(stream)} {value:.4g} {unit} outside {limit.describe(unit)}",
                   t_cross=t_cross,
                   value=value)
 
@@ -196,7 +202,8 @@ class RunContext:
     def event(self, kind, cycle: int = -1, detail: str = "", t: float | None = None,
               value: float = math.nan, units: str = "") -> None:
         kind = str(kind)
-        log.info("%s%s%s", kind, f" (cycle {cycle + 1})" if cycle >= 0 else "", f": {detail}" if detail else "")
+        log.info("%s%s%s", kind, f" (cycle {cycle + 1})" if cycle >= 0 else "",
+                 f": {readable(detail)}" if detail else "")
         self.recorder.event(kind, t, cycle, detail, value=value, units=units)
         for listener in self.listeners:
             listener("event", {"kind": kind, "cycle": cycle, "detail": detail})
@@ -328,7 +335,7 @@ def run_protocol(protocol, ctx: RunContext) -> tuple[str, str]:
     try:
         if ctx.interlocks.limits:
             ctx.event(EventKind.INTERLOCKS, detail="; ".join(
-                f"{s} {', '.join(d)}" for s, d in ctx.interlocks.describe().items())[:230])
+                f"{s} {', '.join(d)}" for s, d in ctx.interlocks.describe(ctx.stream_units()).items())[:230])
         ctx.event(EventKind.START, detail=protocol.NAME)
         protocol.run(ctx)
         ctx.event(EventKind.END)

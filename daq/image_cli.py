@@ -4,6 +4,7 @@ from __future__ import annotations
 import sys
 
 from .errors import ConfigError
+from .quantity_text import format_value
 from .units import parse_quantity
 
 
@@ -94,19 +95,24 @@ def cmd_measure(args) -> int:
                       + (f"; flags: {', '.join(r['flags'])}" if r["flags"] else ""))
                 continue
             if r.get("mode") == "pendant":
-                print(f"{r['image']}: hanging drop h {r['height']:.6g} {r['units']['height']}, h/d "
+                print(f"{r['image']}: hanging drop h {format_value(r['height'], r['units']['height'])}, h/d "
                       f"{r['height_ratio']:.4f} +- {r['height_ratio_std']:.4f}; angle at the gripper left "
                       f"{r['contact_angle_left']:.2f}, right {r['contact_angle_right']:.2f} deg"
                       + (f"; flags: {', '.join(r['flags'])}" if r["flags"] else ""))
                 continue
-            u = r["units"]
             keys = [k for k in r if k.startswith("contact_angle") and not k.endswith("_std")]
             angles = ", ".join(f"{k[14:]} {r[k]:.2f} +- {r[k + '_std']:.2f} deg" for k in keys)
-            vol = r["volume"]
-            print(f"{r['image']}: gap {r['gap']:.6g} {u['gap']}, volume {vol:.6g} {u['volume']} "
-                  f"(left {r['volume_left']:.6g}, right {r['volume_right']:.6g}); {angles}"
+            print(f"{r['image']}: gap {_q(r, 'gap')}, volume {_q(r, 'volume')} "
+                  f"(left {_q(r, 'volume_left')}, right {_q(r, 'volume_right')}); {angles}"
                   + (f"; flags: {', '.join(r['flags'])}" if r["flags"] else ""))
     return code
+
+
+def _q(r: dict, key: str) -> str:
+    """A measured length or volume with its std, as people read it (``600.0 +- 0.4 um``)."""
+    units = r["units"]
+    unit = units.get(key, units["volume"] if key.startswith("volume") else "")
+    return format_value(r[key], unit, r.get(f"{key}_std"))
 
 
 def _tube(frame, pixel_size):
@@ -155,6 +161,6 @@ def cmd_calibrate(args) -> int:
     if args.json:
         print_json(r)
     else:
-        print(f"pixel size {r['pixel_size']:.6g} +- {r['pixel_size_std']:.2g} m/px "
+        print(f"pixel size {format_value(r['pixel_size'], 'm', r['pixel_size_std'])}/px "
               f"(gauge {r['thickness_px']:.3f} px thick, tilt {r['tilt']:.2f} deg)")
     return 0

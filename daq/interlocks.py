@@ -23,10 +23,12 @@ class Limit:
     high: float | None
     source: str
 
-    def describe(self) -> str:
+    def describe(self, unit: str = "") -> str:
+        """``[-0.000295, 0.000295] N (setting force_limit)``: bare SI with the stream's unit
+        (the printers rewrite it with prefixes, ``quantity_text.readable``)."""
         lo = "-inf" if self.low is None else f"{self.low:.6g}"
         hi = "+inf" if self.high is None else f"{self.high:.6g}"
-        return f"[{lo}, {hi}] ({self.source})"
+        return f"[{lo}, {hi}]{' ' + unit if unit else ''} ({self.source})"
 
 
 class Interlocks:
@@ -76,5 +78,5 @@ class Interlocks:
                     first = (lim, float(t[i]), float(v[i]))
         return first
 
-    def describe(self) -> dict:
-        return {s: [l.describe() for l in ls] for s, ls in self.limits.items()}
+    def describe(self, units: dict[str, str] | None = None) -> dict:
+        return {s: [l.describe((units or {}).get(s, "")) for l in ls] for s, ls in self.limits.items()}

@@ -27,6 +27,7 @@ from capillab.analysis.liquids import liquid as find_liquid
 from capillab.quantities import check_range
 
 from .errors import ConfigError
+from .quantity_text import format_number, format_value
 from .units import parse_angle, parse_quantity, parse_range
 
 _LAZY = ("axial_dynamics", "closed_form", "lateral", "nonpinned")
@@ -538,9 +539,31 @@ def run_model(args) -> int:
     elif args.model in TABLES:
         print(TABLES[args.model](result))
     else:
-        for key, value in result.items():
-            if key == "units":
-                continue
-            unit = result["units"].get(key, "")
-            print(f"{key:>22}: {value} {unit}".rstrip())
+        print(_result_text(result))
     return 0
+
+
+def _cell(value, unit: str) -> str:
+    """One value as people read it (``quantity_text.format_value``); degrees and bare numbers
+    to four significant digits."""
+    if value is None or isinstance(value, (bool, str, int)):
+        return str(value).lower() if isinstance(value, bool) else str(value)
+    if unit and unit not in ("deg", "1"):
+        return format_value(value, unit)
+    return f"{format_number(value)} {unit}".rstrip()
+
+
+def _result_text(result: dict) -> str:
+    """A model's result: ``key: value`` lines for one point; a sweep (lists) as a table with
+    one column per quantity and one row per point."""
+    units = result.get("units", {})
+    keys = [k for k in result if k != "units"]
+    sweep = [k for k in keys if isinstance(result[k], list)]
+    if not sweep:
+        return "\n".join(f"{k:>22}: {_cell(result[k], units.get(k, ''))}" for k in keys)
+    lines = [f"{k:>22}: {_cell(result[k], units.get(k, ''))}" for k in keys if k not in sweep]
+    rows = [[_cell(result[k][i], units.get(k, "")) for k in sweep] for i in range(len(result[sweep[0]]))]
+    widths = [max(len(k), *(len(r[j]) for r in rows)) for j, k in enumerate(sweep)]
+    lines.append("  ".join(f"{k:>{w}}" for k, w in zip(sweep, widths)))
+    lines += ["  ".join(f"{c:>{w}}" for c, w in zip(r, widths)) for r in rows]
+    return "\n".join(lines)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from .errors import ConfigError
 from .output import print_json
+from .quantity_text import format_number, format_value, readable
 
 log = logging.getLogger("capillab")
 
@@ -132,8 +133,12 @@ def cmd_analyze(args) -> int:
 
 
 def with_units(value: float, unit: str, key: str = "") -> str:
-    """``key value unit`` for a table (``6g``; units as the results give them)."""
-    text = f"{value:.6g}" + (f" {unit}" if unit and unit != "1" else "")
+    """``key value unit`` for a table, as ``quantity_text.format_value`` writes it
+    (``pull_off_force_mean 296.5 uN``; a count as it is)."""
+    if isinstance(value, (bool, int, str)) or not unit or unit == "1":
+        text = format_number(value) if isinstance(value, float) else str(value)
+    else:
+        text = format_value(value, unit)
     return f"{key} {text}" if key else text
 
 
@@ -238,7 +243,7 @@ def cmd_info(args) -> int:
     for key in ("file", "uid", "protocol", "status", "reason", "start_time", "end_time", "operator",
                 "format_version", "capillab_version"):
         if info.get(key):
-            print(f"{key:>16}: {printable(info[key])}")
+            print(f"{key:>16}: {printable(readable(str(info[key])))}")
     if "software" in info:
         print(f"{'software':>16}: {printable(_software_line(info['software']))}")
     if "note" in info:

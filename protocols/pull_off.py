@@ -251,7 +251,9 @@ class PullOff(Protocol):
         f_std = result.get("pull_off_force_cycle_std") or [float("nan")] * n
         d_std = result.get("rupture_distance_std") or [float("nan")] * n
         for i, (f, fs, d, ds) in enumerate(zip(result["pull_off_force"], f_std, result["rupture_distance"], d_std)):
-            lines.append(f"{i + 1:>5} {f * 1e6:>10.2f} +- {fs * 1e6:5.2f} uN {d * 1e6:>9.1f} +- {ds * 1e6:4.1f} um")
+            # a cycle stopped before its rupture has no distance: a dash, never "nan"
+            dist = f"{d * 1e6:>9.1f} +- {ds * 1e6:4.1f} um" if math.isfinite(d) else f"{'-':>20}"
+            lines.append(f"{i + 1:>5} {f * 1e6:>10.2f} +- {fs * 1e6:5.2f} uN {dist}")
         if result.get("model_pull_off_force_per_cycle"):
             lines.append(f"per cycle, model from the {result.get('model_inputs', 'sample')} inputs:")
             for i, (v, m, ms) in enumerate(zip(result["volume"], result["model_pull_off_force_per_cycle"],

@@ -7,6 +7,8 @@ import threading
 
 from PySide6 import QtCore, QtWidgets
 
+from capillab.daq.quantity_text import readable
+
 
 class BenchPanel(QtWidgets.QWidget):
     checked = QtCore.Signal(dict)
@@ -75,7 +77,7 @@ class BenchPanel(QtWidgets.QWidget):
             self.limits.setText("interlocks: none")
             return
         self.limits.setText("interlocks:<br>" + "<br>".join(
-            f"<b>{s}</b> {'; '.join(d)}" for s, d in describe.items()))
+            f"<b>{s}</b> {readable('; '.join(d))}" for s, d in describe.items()))
 
     # --- check --connect in a thread ------------------------------------------------------
     def run_check(self, bench_file: str | None, sim_bench: str | None) -> None:

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from PySide6 import QtGui, QtWidgets
 
+from capillab.daq.quantity_text import readable
+
 from .plots import TRIP_KINDS
 
 RED = QtGui.QColor("#ffd0d0")
@@ -28,7 +30,7 @@ class EventTable(QtWidgets.QTableWidget):
         for e in events[self.shown:]:
             row = self.rowCount()
             self.insertRow(row)
-            cells = [f"{e.time:.3f}", e.kind, "" if e.cycle < 0 else str(e.cycle + 1), e.detail]
+            cells = [f"{e.time:.3f}", e.kind, "" if e.cycle < 0 else str(e.cycle + 1), readable(e.detail)]
             colour = RED if e.kind in TRIP_KINDS + ("abort",) else AMBER if e.kind in ("pause", "resume") else None
             for j, text in enumerate(cells):
                 item = QtWidgets.QTableWidgetItem(text)

@@ -78,7 +78,7 @@ class SettingsForm(QtWidgets.QWidget):
                 editor = QtWidgets.QLineEdit(format_quantity(spec.default, spec.unit)
                                              if spec.default is not None else "")
                 if spec.default is None:
-                    editor.setPlaceholderText("from the bench")
+                    editor.setPlaceholderText(f"from the bench ({spec.unit})" if spec.unit else "from the bench")
                 editor.textChanged.connect(lambda _=None, k=key: self._check(k))
                 self.defaults[key] = editor.text()
             editor.setObjectName(f"setting-{key}")
@@ -94,7 +94,8 @@ class SettingsForm(QtWidgets.QWidget):
             col.setSpacing(0)
             col.addWidget(editor)
             col.addWidget(error)
-            label = QtWidgets.QLabel(key + (f" [{spec.unit}]" if spec.unit else ""))
+            # the field carries its own unit ("200 um/s"): a "[m/s]" beside it would disagree
+            label = QtWidgets.QLabel(key)
             label.setToolTip(tip)
             layout.addRow(label, box)
             self.editors[key] = editor

@@ -38,6 +38,7 @@ class StreamPlots(pg.GraphicsLayoutWidget):
         self._limit_lines: dict[str, list] = {}
         self._trip_lines: list = []
         self.tripped = ""
+        self.trip_time: float | None = None
         self.points_drawn = 0
 
     def _build(self, source) -> None:
@@ -67,13 +68,18 @@ class StreamPlots(pg.GraphicsLayoutWidget):
         if list(self.plots) != source.streams():
             self._build(source)
         drawn = 0
+        span = [math.inf, -math.inf]
         for name, curve in self.curves.items():
             t, v = source.series(name)
             t, v = window_of(t, v, self.window_seconds)
             t, v = decimate(t, v, self.max_points)
             curve.setData(t, v)
             drawn += len(t)
+            if len(t):
+                span = [min(span[0], float(t[0])), max(span[1], float(t[-1]))]
         self.points_drawn = drawn
+        if drawn:
+            self._cover_trip(*span)
         self._draw_limits(source.limits())
 
     def _draw_limits(self, limits: dict) -> None:
@@ -90,22 +96,50 @@ class StreamPlots(pg.GraphicsLayoutWidget):
                     if y is None or not math.isfinite(y):
                         continue
                     line = pg.InfiniteLine(pos=y, angle=0, pen=pg.mkPen("#e08000", style=QtCore.Qt.DashLine),
-                                           label=f"limit ({src})", labelOpts={"color": "#e08000",
-                                                                               "position": 0.05})
+                                           label=f"limit ({src})", labelOpts={"color": "#e08000", "position": 0.02,
+                                                                               "anchors": [(0, 1), (0, 1)]})
                     line.setZValue(-5)
                     plot.addItem(line, ignoreBounds=True)
                     lines.append(line)
             self._limit_lines[name] = (want, lines)
 
     def show_trip(self, t: float, why: str) -> None:
-        """A trip: a red line at its time on every plot, and its reason as the first title."""
+        """A trip: a red line at its time on every plot, a short red title with its time and
+        kind (a title as long as the reason would widen the plot column under the panel beside
+        it; the reason is in the tooltip, the banner and the events), and the x range kept
+        over the trip."""
         self.tripped = why
+        self.trip_time = t
+        self.setToolTip(why)
+        kind = why.split(":", 1)[0]
         for i, plot in enumerate(self.plots.values()):
             line = pg.InfiniteLine(pos=t, angle=90, pen=pg.mkPen("#d00000", width=2))
             plot.addItem(line, ignoreBounds=True)
             self._trip_lines.append(line)
             if i == 0:
-                plot.setTitle(f"<span style='color:#d00000'>TRIP: {why[:90]}</span>")
+                plot.setTitle(f"<span style='color:#d00000'>TRIP ({kind}) at t = {t:.3f} s</span>")
+
+    def clear_trip(self) -> None:
+        for line in self._trip_lines:
+            for plot in self.plots.values():
+                if line in plot.items:
+                    plot.removeItem(line)
+        self._trip_lines.clear()
+        self.tripped, self.trip_time = "", None
+        self.setToolTip("")
+        for plot in self.plots.values():
+            plot.setTitle(None)
+            plot.enableAutoRange(x=True)
+
+    def _cover_trip(self, t_first: float, t_last: float) -> None:
+        """After a trip the time axis spans the data shown and the trip, whatever the data's
+        own range (the stop may come after the last sample drawn)."""
+        if self.trip_time is None or not self.plots:
+            return
+        lo = min(t_first, self.trip_time)
+        hi = max(t_last, self.trip_time)
+        pad = 0.03 * max(hi - lo, 1e-3)
+        next(iter(self.plots.values())).setXRange(lo, hi + pad, padding=0)
 
 
 class PullOffPlot(QtWidgets.QWidget):
@@ -124,9 +158,13 @@ class PullOffPlot(QtWidgets.QWidget):
         self.model_line = None
         lay.addWidget(self.graph, 3)
         self.table = QtWidgets.QTableWidget(0, 4)
-        self.table.setHorizontalHeaderLabels(["cycle", "pull-off force (uN)", "rupture distance (um)",
-                                              "model (uN / um)"])
-        self.table.horizontalHeader().setSectionResizeMode(QtWidgets.QHeaderView.Stretch)
+        # two-line headers sized to their text: one-line ones were cut in a narrow tab
+        self.table.setHorizontalHeaderLabels(["cycle", "pull-off\nforce (uN)", "rupture\ndistance (um)",
+                                              "model\n(uN / um)"])
+        header = self.table.horizontalHeader()
+        header.setSectionResizeMode(QtWidgets.QHeaderView.Stretch)
+        header.setSectionResizeMode(0, QtWidgets.QHeaderView.ResizeToContents)
+        header.setMinimumSectionSize(40)
         self.table.verticalHeader().hide()
         lay.addWidget(self.table, 1)
         self.model: dict | None = None
@@ -138,7 +176,8 @@ class PullOffPlot(QtWidgets.QWidget):
         if model and "model_pull_off_force" in model and self.model_line is None:
             self.model_line = pg.InfiniteLine(
                 pos=-model["model_pull_off_force"], angle=0, pen=pg.mkPen("#7f7f7f", style=QtCore.Qt.DashLine),
-                label="model pull-off", labelOpts={"position": 0.9, "color": "#555"})
+                label="model pull-off", labelOpts={"position": 0.98, "color": "#555",
+                                                   "anchors": [(1, 1), (1, 1)]})
             self.graph.addItem(self.model_line, ignoreBounds=True)
 
     def refresh(self, source) -> None:
@@ -175,8 +214,9 @@ class PullOffPlot(QtWidgets.QWidget):
                      f"{self.model.get('model_rupture_distance', math.nan) * 1e6:.1f}")
         self.table.setRowCount(len(rows))
         for i, row in enumerate(rows):
+            ruptured = math.isfinite(row["rupture_distance"])
             cells = [str(row["cycle"] + 1), f"{row['pull_off_force'] * 1e6:.2f}",
-                     f"{row['rupture_distance'] * 1e6:.1f}", model]
+                     f"{row['rupture_distance'] * 1e6:.1f}" if ruptured else "-", model]
             for j, text in enumerate(cells):
                 self.table.setItem(i, j, QtWidgets.QTableWidgetItem(text))
 

@@ -15,6 +15,7 @@ from PySide6 import QtCore, QtGui, QtWidgets
 
 from capillab import clock
 from capillab.daq.errors import ConfigError
+from capillab.daq.quantity_text import readable
 
 from .bench_panel import BenchPanel
 from .camera import CameraView
@@ -113,9 +114,19 @@ class MainWindow(QtWidgets.QMainWindow):
         controls.addWidget(self.abort_button, 0, 2)
         controls.addWidget(self.estop_button, 1, 0, 1, 3)
         ll.addLayout(controls)
+        # the status is one line (a wall of wrapped error text filled the panel): the root
+        # cause, elided to the panel's width; the whole text behind "details"
+        status_row = QtWidgets.QHBoxLayout()
         self.status = QtWidgets.QLabel("")
-        self.status.setWordWrap(True)
-        ll.addWidget(self.status)
+        self.status.setSizePolicy(QtWidgets.QSizePolicy.Ignored, QtWidgets.QSizePolicy.Preferred)
+        self.status_details = QtWidgets.QToolButton()
+        self.status_details.setText("details")
+        self.status_details.hide()
+        self.status_details.clicked.connect(self._show_status_details)
+        status_row.addWidget(self.status, 1)
+        status_row.addWidget(self.status_details)
+        ll.addLayout(status_row)
+        self.status_text = ""
 
         # --- middle: plots and tabs ------------------------------------------------------
         self.stream_plots = StreamPlots()
@@ -153,6 +164,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.progress.setFormat("idle")
         self.eta = QtWidgets.QLabel("")
         self.banner = QtWidgets.QLabel("")
+        self.banner.setSizePolicy(QtWidgets.QSizePolicy.Ignored, QtWidgets.QSizePolicy.Preferred)
         self.statusBar().addWidget(self.banner, 1)
         self.statusBar().addPermanentWidget(self.eta)
         self.statusBar().addPermanentWidget(self.progress)
@@ -247,7 +259,7 @@ class MainWindow(QtWidgets.QMainWindow):
         lim = Interlocks()
         try:
             lim.add_from_config(bench.interlocks, self.protocol_cls.STREAMS)
-            self.bench_panel.show_limits(lim.describe())
+            self.bench_panel.show_limits(lim.describe(self.protocol_cls.STREAMS))
         except ConfigError as exc:
             self._say("; ".join(exc.problems), error=True)
 
@@ -271,8 +283,19 @@ class MainWindow(QtWidgets.QMainWindow):
         self.bench_panel.run_check(self.bench_file, self.protocol_cls.BENCH if self.sim else None)
 
     def _say(self, text: str, error: bool = False) -> None:
-        self.status.setText(text)
+        """The status line: the text's first line, elided to fit; all of it in the tooltip
+        and behind the details button when there is more."""
+        self.status_text = readable(text)
+        first = self.status_text.splitlines()[0] if self.status_text else ""
+        width = max(self.status.width(), 200)
+        shown = self.status.fontMetrics().elidedText(first, QtCore.Qt.ElideRight, width)
+        self.status.setText(shown)
+        self.status.setToolTip(self.status_text)
         self.status.setStyleSheet("color: #c00000;" if error else "")
+        self.status_details.setVisible(shown != self.status_text)
+
+    def _show_status_details(self) -> None:
+        QtWidgets.QMessageBox.information(self, "capillab", self.status_text)
 
     # --- run controls --------------------------------------------------------------------
     @property
@@ -323,7 +346,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.events.refresh(self.source)
         self._events_seen = 0
         self._trip_shown = False
-        self.stream_plots.tripped = ""
+        self.stream_plots.clear_trip()
         self._make_protocol_plot(self.protocol_cls.NAME, {k: s.default for k, s in
                                                           self.protocol_cls.SETTINGS.items()})
         self.progress.setValue(0)
@@ -359,7 +382,7 @@ class MainWindow(QtWidgets.QMainWindow):
     def _on_prepared(self, prep) -> None:
         self.bench_panel.show_bench(prep.bench, bool(prep.request.sim), "(simulated)" if prep.request.sim
                                     else prep.request.bench_file or "")
-        self.bench_panel.show_limits(prep.interlocks.describe())
+        self.bench_panel.show_limits(prep.interlocks.describe(prep.proto_cls.STREAMS))
         if isinstance(self.protocol_plot, HarmonicPlot):
             self.protocol_plot.frequencies = _protocol_frequencies(prep.settings)
         self._say("connecting the instruments...")
@@ -405,11 +428,11 @@ class MainWindow(QtWidgets.QMainWindow):
             self.progress.setFormat(outcome.status)
             if outcome.status == "completed":
                 self.progress.setValue(1000)
-            text = f"run {outcome.status}: {outcome.run_file}"
-            if outcome.reason:
-                text += f"\n{outcome.reason}"
+            # the root cause first, then where the file is
+            text = f"run {outcome.status}" + (f": {outcome.reason}" if outcome.reason else "")
             if outcome.analysis_error:
                 text += f"\nanalysis failed: {outcome.analysis_error}"
+            text += f"\nrun file: {outcome.run_file}"
             self._say(text, error=outcome.status != "completed")
             self._show_results(outcome.analysis, outcome.analysis_error)
             self._after_run_identities(outcome.run_file)
@@ -541,7 +564,7 @@ class MainWindow(QtWidgets.QMainWindow):
             text = f"{text}  simulated clock {clock.current().lag:.1f} s behind real time".strip()
         self.eta.setText(text)
         if src.live and src.ctx is not None:
-            limits = src.ctx.interlocks.describe()
+            limits = src.ctx.interlocks.describe(src.units)
             if limits != self._limits_shown:
                 self._limits_shown = limits
                 self.bench_panel.show_limits(limits)
@@ -571,8 +594,9 @@ class MainWindow(QtWidgets.QMainWindow):
         for e in new:
             if e.kind in TRIP_KINDS and not self._trip_shown:
                 self._trip_shown = True
-                self.stream_plots.show_trip(e.time, f"{e.kind}: {e.detail}")
-                self.banner.setText(f"TRIP at t = {e.time:.3f} s: {e.kind}: {e.detail}")
+                self.stream_plots.show_trip(e.time, f"{e.kind}: {readable(e.detail)}")
+                self.banner.setText(f"TRIP at t = {e.time:.3f} s: {e.kind}: {readable(e.detail)}")
+                self.banner.setToolTip(readable(e.detail))
                 self.banner.setStyleSheet("background: #d00000; color: white; font-weight: bold; padding: 2px;")
             elif e.kind == "pause":
                 self.banner.setText(f"PAUSED at t = {e.time:.3f} s (recording goes on)")
