@@ -478,7 +478,7 @@ MODEL_OPTIONS = {
     "shift": ("LENGTH[:STOP:N]", "lateral shift of the pads, m (e.g. 50um); lateral: start:stop:count "
                                  "(e.g. 0:50um:6); default 0"),
     "liquid": ("NAME", "a liquid by name for surface tension, viscosity and density (water, isopropanol, "
-                       "R47V500, ...; README lists them)"),
+                       "R47V500, ...; docs/guide.md lists them)"),
     "out": ("FILE", "lateral-map: write the map to FILE.png (a figure) or any other name (JSON)"),
     "solid": ("SHAPE", "meniscus: upper solid, sphere | cone | truncated-cone | plane; default sphere"),
     "half-angle": ("DEG", "meniscus --solid cone or truncated-cone: half-angle, degrees, below 90 (e.g. 50)"),
