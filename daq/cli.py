@@ -209,12 +209,25 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _negative_values(argv: list[str]) -> list[str]:
+    """``--volume -1nL`` as ``--volume=-1nL``: argparse takes a value that starts with a minus
+    and is not a bare number for an option, and says "expected one argument"; joined, the
+    value reaches its own check, which says what was expected."""
+    out: list[str] = []
+    for token in argv:
+        if (out and re.match(r"^-\.?\d", token) and out[-1].startswith("--") and "=" not in out[-1]):
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
+
+
 def _leaf_parser(parser: argparse.ArgumentParser, args) -> argparse.ArgumentParser:
     """The (sub-)parser of the command given, so an unknown option is matched against that
     command's options."""
     while True:
         subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-        chosen = getattr(args, subs[0].dest, None) if subs else None
+        chosen = vars(args).get(subs[0].dest) if subs else None
         if chosen not in (subs[0].choices if subs else {}):
             return parser
         parser = subs[0].choices[chosen]
@@ -226,7 +239,7 @@ def main(argv=None) -> int:
         raise SystemExit(0)                     # as argparse's version action does
     parser = build_parser()
     try:
-        args, extra = parser.parse_known_args(argv)
+        args, extra = parser.parse_known_args(_negative_values(sys.argv[1:] if argv is None else list(argv)))
         if extra:
             _leaf_parser(parser, args).error(f"unrecognized arguments: {' '.join(extra)}")
         level = logging.WARNING if args.quiet else (logging.DEBUG if args.verbose else logging.INFO)
@@ -236,20 +249,36 @@ def main(argv=None) -> int:
             return 2
         return args.func(args)
     except ConfigError as exc:
-        for line in exc.problems:
+        for line in map(readable, exc.problems):
             print(line if line.startswith("capillab") else f"capillab: {line}", file=sys.stderr)
         return 2
     except UsageError as exc:
         print(f"capillab: {exc}" if not str(exc).startswith("capillab") else str(exc), file=sys.stderr)
         return 2
     except ValueError as exc:   # model domain errors and similar user mistakes
-        print(f"capillab: {exc}", file=sys.stderr)
+        print(f"capillab: {readable(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("capillab: interrupted", file=sys.stderr)
         return 1
     except BrokenPipeError:          # the reader of our output went away (| head)
         return 0
+    except Exception as exc:         # noqa: BLE001 - anything else: one line, the traceback on -v
+        return _unexpected(exc, argv)
+
+
+def _unexpected(exc: Exception, argv) -> int:
+    """An error no check foresaw: one line, root cause first (the innermost exception of the
+    chain), the traceback only with ``-v``; exit 1."""
+    root = exc
+    while root.__cause__ is not None or (root.__context__ is not None and not root.__suppress_context__):
+        root = root.__cause__ or root.__context__
+    text = (str(root).strip().splitlines() or [""])[0]
+    print(f"capillab: {type(root).__name__}: {text}" + (f" (then {type(exc).__name__})" if root is not exc else "")
+          + " (-v shows the traceback)", file=sys.stderr)
+    if "-v" in (sys.argv[1:] if argv is None else list(argv)) or "--verbose" in (sys.argv if argv is None else argv):
+        log.exception("traceback")
+    return 1
 
 
 if __name__ == "__main__":

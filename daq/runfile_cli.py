@@ -277,7 +277,8 @@ def cmd_runs(args) -> int:
 
     folder = Path(args.dir)
     if not folder.is_dir():
-        raise ConfigError(printable(f"{folder}: no such folder"))
+        raise ConfigError(printable(f"{folder}: a file, not a folder ('capillab info FILE' reads one run file)"
+                                    if Path(folder).is_file() else f"{folder}: no such folder"))
     rows = []
     for p in sorted(folder.glob("*.h5")):
         try:
