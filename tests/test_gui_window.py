@@ -97,7 +97,7 @@ def _finished_pull_off(path):
     for kind, when in (("approach", 0.1), ("jump-in", 2.5), ("contact", 3.0), ("retract", 3.2),
                        ("rupture", 5.0), ("retracted", 5.9)):
         rec.event(kind, t=when, cycle=0)
-    rec.event("interlock", t=5.95, detail="interlock: force outside [-0.004, 0.004] (test)")
+    rec.event("interlock", t=6.5, detail="interlock: force -0.0041 N outside [-0.004, 0.004] N (test)")
     rec.close("completed")
     return path
 
@@ -118,6 +118,13 @@ def test_review_opens_a_finished_file(qtbot, tmp_path):
     assert float(win.protocol_plot.table.item(0, 1).text()) == pytest.approx(290.0, rel=0.01)
     assert win.stream_plots.tripped.startswith("interlock")  # a trip is shown in red
     assert "TRIP" in win.banner.text()
+    # the trip after the last sample: the time axis still reaches it, the title names its time
+    # and stays short (a long one widened the plot column under the tabs), quantities in prefixes
+    plot = next(iter(win.stream_plots.plots.values()))
+    assert plot.viewRange()[0][1] >= 6.5
+    assert "6.500 s" in plot.titleLabel.text and len(plot.titleLabel.text) < 120
+    assert "-4.1 mN outside [-4 mN, 4 mN]" in win.banner.text()
+    assert win.stream_plots.width() + win.tabs.width() <= win.width()
     assert win.runs.rowCount() == 1 and win.runs.item(0, 2).text() == "completed"
     assert win.exit_code == 0
     shot = tmp_path / "review.png"

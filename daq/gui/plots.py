@@ -39,6 +39,7 @@ class StreamPlots(pg.GraphicsLayoutWidget):
         self._trip_lines: list = []
         self.tripped = ""
         self.trip_time: float | None = None
+        self._span: list[float] | None = None     # the time span drawn at the last refresh
         self.points_drawn = 0
 
     def _build(self, source) -> None:
@@ -79,6 +80,7 @@ class StreamPlots(pg.GraphicsLayoutWidget):
                 span = [min(span[0], float(t[0])), max(span[1], float(t[-1]))]
         self.points_drawn = drawn
         if drawn:
+            self._span = span
             self._cover_trip(*span)
         self._draw_limits(source.limits())
 
@@ -118,6 +120,8 @@ class StreamPlots(pg.GraphicsLayoutWidget):
             self._trip_lines.append(line)
             if i == 0:
                 plot.setTitle(f"<span style='color:#d00000'>TRIP ({kind}) at t = {t:.3f} s</span>")
+        if self._span is not None:
+            self._cover_trip(*self._span)
 
     def clear_trip(self) -> None:
         for line in self._trip_lines:
