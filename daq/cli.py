@@ -7,12 +7,14 @@ from __future__ import annotations
 
 import argparse
 import logging
+import re
 import sys
 import textwrap
 
 from capillab import __version__
 
-from .errors import ConfigError
+from .errors import ConfigError, unknown_name
+from .quantity_text import format_number, format_value, readable
 
 log = logging.getLogger("capillab")
 
@@ -23,7 +25,30 @@ class UsageError(Exception):
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
-        raise UsageError(f"{self.prog}: {message}")
+        raise UsageError(f"{self.prog}: {_suggest(self, message)}")
+
+
+_CHOICE = re.compile(r"argument (\S+): invalid choice: '([^']*)' \(choose from (.*)\)$")
+_UNKNOWN = re.compile(r"unrecognized arguments: (.*)$")
+
+
+def _suggest(parser: argparse.ArgumentParser, message: str) -> str:
+    """argparse's message with a did-you-mean: a mistyped sub-command or choice names the
+    closest one (``unknown command 'rnu' (did you mean 'run'?)``), a mistyped option the
+    closest option of that command."""
+    m = _CHOICE.search(message)
+    if m:
+        arg, choices = m.group(1), re.findall(r"'([^']*)'", m.group(3))
+        if arg.startswith("-"):
+            return unknown_name("value", m.group(2), choices, key=arg).problems[0]
+        return unknown_name("command" if arg.endswith("command") else arg.lower(), m.group(2), choices).problems[0]
+    m = _UNKNOWN.search(message)
+    if m:
+        options = [o for a in parser._actions for o in a.option_strings if o.startswith("--")]
+        first = m.group(1).split()[0]
+        if first.startswith("-"):
+            return unknown_name("option", first.split("=")[0], options).problems[0]
+    return message
 
 
 class _RunParser(_Parser):
@@ -81,9 +106,9 @@ def report(args, outcome) -> int:
             out["analysis_error"] = outcome.analysis_error
         print_json(out)
     else:
+        if outcome.reason:        # the root cause first, in one line
+            print(f"capillab: run {outcome.status}: {readable(outcome.reason)}", file=sys.stderr)
         print(outcome.run_file)
-        if outcome.reason:
-            print(f"run {outcome.status}: {outcome.reason}", file=sys.stderr)
         if outcome.analysis is not None:
             print(outcome.protocol_cls.summary(outcome.analysis))
         if outcome.analysis_error:
@@ -99,18 +124,25 @@ def cmd_protocols(args) -> int:
         try:
             cls = protocols.load(name)
         except KeyError:
-            raise ConfigError(f"unknown protocol {name!r} (known: {', '.join(protocols.PROTOCOLS)})") from None
+            raise unknown_name("protocol", name, protocols.PROTOCOLS) from None
         print(f"{name}  (simulated bench: {cls.BENCH})")
         text = protocols.summary(name, cls)
         if text:
             print(textwrap.fill(text, width=96, initial_indent="    ", subsequent_indent="    ",
                                 break_on_hyphens=False))
         for key, spec in cls.SETTINGS.items():
-            default = "(from the bench)" if spec.default is None else spec.default
-            unit = f" {spec.unit}" if spec.unit and spec.default is not None else ""
-            print(f"    {key:<20} {str(default) + unit:<22} {spec.help}")
+            print(f"    {key:<20} {_default_text(spec):<22} {readable(spec.help)}")
         print()
     return 0
+
+
+def _default_text(spec) -> str:
+    """A setting's default as people read it (``200 um/s``, ``500 ms``), or where it comes from."""
+    if spec.default is None:
+        return "(from the bench)"
+    if isinstance(spec.default, (bool, str, int)) or not spec.unit:
+        return format_number(spec.default) if isinstance(spec.default, float) else str(spec.default)
+    return format_value(spec.default, spec.unit)
 
 
 # --- parser ------------------------------------------------------------------------------------
@@ -177,13 +209,39 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _negative_values(argv: list[str]) -> list[str]:
+    """``--volume -1nL`` as ``--volume=-1nL``: argparse takes a value that starts with a minus
+    and is not a bare number for an option, and says "expected one argument"; joined, the
+    value reaches its own check, which says what was expected."""
+    out: list[str] = []
+    for token in argv:
+        if (out and re.match(r"^-\.?\d", token) and out[-1].startswith("--") and "=" not in out[-1]):
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
+
+
+def _leaf_parser(parser: argparse.ArgumentParser, args) -> argparse.ArgumentParser:
+    """The (sub-)parser of the command given, so an unknown option is matched against that
+    command's options."""
+    while True:
+        subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        chosen = vars(args).get(subs[0].dest) if subs else None
+        if chosen not in (subs[0].choices if subs else {}):
+            return parser
+        parser = subs[0].choices[chosen]
+
+
 def main(argv=None) -> int:
     if (sys.argv[1:] if argv is None else list(argv)) == ["--version"]:
         print(f"capillab {__version__}")        # before the sub-commands' modules load
         raise SystemExit(0)                     # as argparse's version action does
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(_negative_values(sys.argv[1:] if argv is None else list(argv)))
+        if extra:
+            _leaf_parser(parser, args).error(f"unrecognized arguments: {' '.join(extra)}")
         level = logging.WARNING if args.quiet else (logging.DEBUG if args.verbose else logging.INFO)
         logging.basicConfig(level=level, format="capillab: %(message)s", stream=sys.stderr)
         if not args.command:
@@ -191,20 +249,36 @@ def main(argv=None) -> int:
             return 2
         return args.func(args)
     except ConfigError as exc:
-        for line in exc.problems:
+        for line in map(readable, exc.problems):
             print(line if line.startswith("capillab") else f"capillab: {line}", file=sys.stderr)
         return 2
     except UsageError as exc:
         print(f"capillab: {exc}" if not str(exc).startswith("capillab") else str(exc), file=sys.stderr)
         return 2
     except ValueError as exc:   # model domain errors and similar user mistakes
-        print(f"capillab: {exc}", file=sys.stderr)
+        print(f"capillab: {readable(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("capillab: interrupted", file=sys.stderr)
         return 1
     except BrokenPipeError:          # the reader of our output went away (| head)
         return 0
+    except Exception as exc:         # noqa: BLE001 - anything else: one line, the traceback on -v
+        return _unexpected(exc, argv)
+
+
+def _unexpected(exc: Exception, argv) -> int:
+    """An error no check foresaw: one line, root cause first (the innermost exception of the
+    chain), the traceback only with ``-v``; exit 1."""
+    root = exc
+    while root.__cause__ is not None or (root.__context__ is not None and not root.__suppress_context__):
+        root = root.__cause__ or root.__context__
+    text = (str(root).strip().splitlines() or [""])[0]
+    print(f"capillab: {type(root).__name__}: {text}" + (f" (then {type(exc).__name__})" if root is not exc else "")
+          + " (-v shows the traceback)", file=sys.stderr)
+    if "-v" in (sys.argv[1:] if argv is None else list(argv)) or "--verbose" in (sys.argv if argv is None else argv):
+        log.exception("traceback")
+    return 1
 
 
 if __name__ == "__main__":
