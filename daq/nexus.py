@@ -18,14 +18,17 @@ NeXus terms and links to the raw data:
   ``@signal = "value"``, ``@axes = "time"``);
 - ``/entry/results`` (NXcollection): soft links to the numeric ``/results`` datasets, and
   ``<name>_errors`` beside every ``<name>`` that has a ``<name>_std``;
-- ``/entry/analysis_vNNN`` (NXprocess): each analysis version, its program, version, date and
-  code identity;
+- ``/entry/analysis_vNNN`` (NXprocess): each analysis version, its program, version, date,
+  ``sequence_index`` N + 1 (NXprocess counts from 1) and, in ``notes`` (NXnote, JSON as
+  NX_BINARY), its parameters and code identity;
 - ``/entry/main`` (NXdata, the ``@default``): the protocol's headline relation as the protocol
   declares it (``Protocol.NEXUS_PLOT``: signal and axis, results keys or ``streams:<name>``),
   with ``<signal>_errors`` from ``<signal>_std``; the first stream against time when the
   protocol declares none or its results lack the keys.
 
-``/entry`` is derived: it is rebuilt whenever results are written. Raw data is never modified.
+``/entry`` is derived: it is rebuilt whenever results are written. Raw data is never modified;
+an object that ``/entry`` links to carries the NeXus ``@target`` attribute (its own path), the
+only thing added to it.
 """
 from __future__ import annotations
 
@@ -235,7 +238,9 @@ def _instrument(f: h5py.File, entry: h5py.Group) -> None:
         for key, value in (tables.get(name) or {}).items():
             if "password" in key.lower():
                 continue
-            _put(c, _safe(key if key not in c else f"setting_{key}"), value)
+            # a setting named like an identity field keeps both ("offset_setting": a prefix
+            # would make "setting_offset", a NeXus reserved suffix with no "setting" field)
+            _put(c, _safe(key if key not in c else f"{key}_setting"), value)
         mine = [r for r, inst in roles.items() if inst == name]
         if mine and "roles" not in c:
             c["roles"] = ", ".join(mine)
@@ -266,24 +271,50 @@ def _user(f: h5py.File, entry: h5py.Group) -> None:
         g["role"] = "operator"
 
 
+#: NeXus reserved field-name suffixes (NXDL reference, "Rules for Naming": FOO_errors,
+#: FOO_offset... describe a field FOO beside them)
+RESERVED_SUFFIXES = ("_end", "_increment_set", "_errors", "_indices", "_mask", "_set", "_weights",
+                     "_scaling_factor", "_offset")
+
+
+def nx_field_name(name: str, siblings) -> str:
+    """``name`` as a NeXus field beside ``siblings``: a name ending in a reserved suffix with no
+    field it would describe (a result ``contact_offset`` with no ``contact``) gets ``_value``
+    appended, so strict validators do not read it as an attribute of a missing field."""
+    for suffix in RESERVED_SUFFIXES:
+        if name.endswith(suffix) and name[: -len(suffix)] not in siblings:
+            return f"{name}_value"
+    return name
+
+
+def _link(g: h5py.Group, name: str, target: str) -> None:
+    """A soft link ``g/name`` to ``target``, the linked object carrying ``@target`` (the NeXus
+    linking convention, NeXus manual, "Links": the attribute names the object's own path, so a
+    reader can tell the original from the link). Only an attribute is added: values stay as
+    recorded."""
+    obj = g.file[target]
+    if _text(obj.attrs.get("target")) != target:
+        obj.attrs["target"] = target
+    g[name] = h5py.SoftLink(target)
+
+
 def _links(f: h5py.File, entry: h5py.Group) -> None:
     if "streams" in f and len(f["streams"]):
         g = entry.create_group("streams")
         g.attrs["NX_class"] = "NXcollection"
         for name in f["streams"]:
-            g[name] = h5py.SoftLink(f"/streams/{name}")
+            _link(g, name, f"/streams/{name}")
     if "results" in f:
         res = f["results"]
         g = entry.create_group("results")
         g.attrs["NX_class"] = "NXcollection"
-        for name, ds in res.items():
-            if isinstance(ds, h5py.Dataset):
-                g[name] = h5py.SoftLink(f"/results/{name}")
-        for name in list(res):
-            std = f"{name}_std"
-            if std in res and isinstance(res[name], h5py.Dataset) and f"{name}_errors" not in g \
-                    and res[std].shape == res[name].shape:
-                g[f"{name}_errors"] = h5py.SoftLink(f"/results/{std}")
+        names = [n for n, ds in res.items() if isinstance(ds, h5py.Dataset)]
+        for name in names:
+            _link(g, nx_field_name(name, names), f"/results/{name}")
+        for name in names:
+            std, nx = f"{name}_std", nx_field_name(name, names)
+            if std in res and f"{nx}_errors" not in g and res[std].shape == res[name].shape:
+                _link(g, f"{nx}_errors", f"/results/{std}")
     if "analyses" in f:
         for vname, v in f["analyses"].items():
             p = entry.create_group(f"analysis_{vname}")
@@ -295,7 +326,8 @@ def _links(f: h5py.File, entry: h5py.Group) -> None:
             except ValueError:
                 pass
             p["version"] = str(code.get("capillab") or _text(v.attrs.get("capillab_version", "")))
-            p["sequence_index"] = int(v.attrs.get("version", 0))
+            # NXprocess counts its steps from 1: version N is step N + 1
+            p["sequence_index"] = int(v.attrs.get("version", 0)) + 1
             created = _iso(_text(v.attrs.get("created", "")))
             if created:
                 p["date"] = created
@@ -304,9 +336,10 @@ def _links(f: h5py.File, entry: h5py.Group) -> None:
             note["type"] = "application/json"
             note["description"] = ("parameters, changes and code identity of analysis version "
                                    f"{int(v.attrs.get('version', 0))}; results in /analyses/{vname}")
-            note["data"] = json.dumps({"parameters": json.loads(_text(v.attrs.get("parameters", "{}"))),
+            # NXnote/data is NX_BINARY: the JSON as bytes, its type in ``type``
+            note["data"] = np.bytes_(json.dumps({"parameters": json.loads(_text(v.attrs.get("parameters", "{}"))),
                                        "changed": json.loads(_text(v.attrs.get("changed", "{}"))),
-                                       "software": code})
+                                       "software": code}).encode())
 
 
 def _default_plot(f: h5py.File, entry: h5py.Group, protocol: str, results: dict | None) -> None:
@@ -322,11 +355,13 @@ def _default_plot(f: h5py.File, entry: h5py.Group, protocol: str, results: dict 
     d.attrs["axes"] = [ax, ".", "."] if curve.get("image") else [ax]
     if curve.get("image"):
         d.attrs["interpretation"] = "image"
-    d.attrs["title"] = curve["title"]
-    d["title"] = curve["title"]
+    d["title"] = curve["title"]          # NXdata/title is a field (silx reads it too)
     entry.attrs["default"] = "main"
-    d[sig] = curve["data"]
-    d[ax] = curve["axis_data"]
+    for name, data in ((sig, curve["data"]), (ax, curve["axis_data"])):
+        if isinstance(data, h5py.SoftLink):
+            _link(d, name, data.path)
+        else:
+            d[name] = data
     if not isinstance(curve["data"], h5py.SoftLink) and curve["units"]:
         d[sig].attrs["units"] = curve["units"]
     if not isinstance(curve["axis_data"], h5py.SoftLink) and curve["axis_units"]:

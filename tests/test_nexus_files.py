@@ -47,6 +47,44 @@ def nexus_check(path) -> tuple[int, int, list[str]]:
     return warnings, errors, [x.strip() for x in lines]
 
 
+def pynx_check(path) -> tuple[bool, list[str], list[str]]:
+    """(valid, errors, warnings) of pynxtools' validation of ``/entry`` against the NeXus base
+    classes it uses (no application definition: NXroot), as ``pynx validate
+    --ignore-undocumented`` does: capillab's own fields in NXsample, NXcollection and
+    NXparameters are not in the base classes and would each be a warning otherwise."""
+    pytest.importorskip("pynxtools")
+    from pynxtools.dataconverter.validation import validate_hdf_group_against
+
+    logger = logging.getLogger("pynxtools")
+    seen: list[tuple[int, str]] = []
+
+    class Keep(logging.Handler):
+        def emit(self, record):
+            seen.append((record.levelno, record.getMessage()))
+
+    h = Keep()
+    logger.addHandler(h)
+    old, prop = logger.level, logger.propagate
+    logger.setLevel(logging.INFO)
+    logger.propagate = False
+    # pynxtools' own handler prints every finding: kept quiet while we collect them
+    quiet = [x for x in logger.handlers if x is not h]
+    for x in quiet:
+        logger.removeHandler(x)
+    try:
+        with h5py.File(path, "r") as f:
+            valid = validate_hdf_group_against("NXroot", f["entry"], str(path), True)
+    finally:
+        logger.removeHandler(h)
+        for x in quiet:
+            logger.addHandler(x)
+        logger.setLevel(old)
+        logger.propagate = prop
+    errors = [m for lv, m in seen if lv >= logging.ERROR]
+    warnings = [m for lv, m in seen if logging.WARNING <= lv < logging.ERROR]
+    return bool(valid), errors, warnings
+
+
 def make_run(path, results=True):
     from capillab.analysis.reanalysis import reanalyze
     from capillab.daq.output import clean
@@ -114,7 +152,7 @@ def test_a_run_file_validates_with_no_error(run_file):
         assert r["pull_off_force"].attrs["units"] == "N"
         assert e["streams/force"].attrs["NX_class"] == "NXdata"
         assert e["analysis_v000"].attrs["NX_class"] == "NXprocess"
-        assert e["analysis_v000/sequence_index"][()] == 0
+        assert e["analysis_v000/sequence_index"][()] == 1          # NXprocess counts from 1
         assert e["main"].attrs["signal"] == "force"
 
 

@@ -1,10 +1,11 @@
 """Every protocol's run file, made on its simulated bench, passes nexusformat's validator with
-no error, and silx finds its default plot (issue 28, "Done when")."""
+no error, pynxtools' validation runs to the end and finds it valid against the NeXus base
+classes (no error, no warning), and silx finds its default plot."""
 import h5py
 import pytest
 from conftest import PULL_OFF_FAST
 from test_loaded_machine import RUNS
-from test_nexus_files import nexus_check
+from test_nexus_files import nexus_check, pynx_check
 
 from capillab import protocols
 
@@ -47,3 +48,11 @@ def test_every_protocol_file_validates(run_files, name):
         spec = protocols.load(name).NEXUS_PLOT
         if spec and "analyses" in f and not spec[0].startswith("streams:"):
             assert e["main"].attrs["signal"] == spec[0]
+
+
+@pytest.mark.parametrize("name", list(protocols.PROTOCOLS))
+def test_every_protocol_file_passes_pynxtools(run_files, name):
+    path, _status, _error = run_files[name]
+    valid, errors, warnings = pynx_check(path)
+    assert errors == [] and warnings == [], (errors, warnings)
+    assert valid, name
