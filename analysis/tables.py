@@ -135,9 +135,29 @@ def _cf_time_units(run: Run) -> str:
     return f"seconds since {t.strftime('%Y-%m-%d %H:%M:%S.%f')[:-3]} +00:00"
 
 
-def _cf_units(units: str) -> str:
-    """A units attribute for every variable: dimensionless is "1"."""
-    return units if units and units not in ("", "-") else "1"
+def cf_units(units: str) -> str:
+    """capillab's units text as UDUNITS-2 units, which the CF conventions require (CF 1.8,
+    section 3.1): dimensionless is "1" (also "fraction ..."), "deg" is "degree", a pixel is a
+    count ("m/px" is "m"), "X per unit Y" of a dimensionless Y is "X"."""
+    import re
+
+    u = (units or "").strip()
+    if u in ("", "-") or u.startswith("fraction"):
+        return "1"
+    u = re.sub(r"\s+per unit\b.*$", "", u)
+    u = re.sub(r"\bdeg\b", "degree", u)
+    u = re.sub(r"\s*/\s*px\b", "", u)
+    u = re.sub(r"\bpx\b", "1", u)
+    return u or "1"
+
+
+def _cf_attrs(units: str, long_name: str) -> dict:
+    """``units`` (UDUNITS) and ``long_name``; capillab's own text in ``comment`` when the two
+    differ, so nothing a person wrote is lost."""
+    attrs = {"units": cf_units(units), "long_name": long_name}
+    if units and units != attrs["units"]:
+        attrs["comment"] = f"units as capillab states them: {units}"
+    return attrs
 
 
 def to_netcdf_dataset(run: Run):
@@ -153,14 +173,14 @@ def to_netcdf_dataset(run: Run):
     data, coords = {}, {}
     for n, s in run.streams.items():
         coords[f"time_{n}"] = (f"time_{n}", np.asarray(s.time, float),
-                               {"units": tu, "standard_name": "time", "axis": "T",
-                                "long_name": f"sample times of {n} (run clock)"})
+                               {"units": tu, "calendar": "standard", "standard_name": "time",
+                                "axis": "T", "long_name": f"sample times of {n} (run clock)"})
         data[n] = (f"time_{n}", np.asarray(s.value, float),
-                   {"units": _cf_units(s.units), "long_name": n,
-                    "rate": float(s.rate) if math.isfinite(s.rate) else -1.0})
+                   _cf_attrs(s.units, n) | {"rate": float(s.rate) if math.isfinite(s.rate) else -1.0})
     ev = run.events
     coords["event_time"] = ("event", np.array([e.time for e in ev], float),
-                            {"units": tu, "standard_name": "time", "long_name": "event times"})
+                            {"units": tu, "calendar": "standard", "standard_name": "time",
+                             "long_name": "event times"})
     data["event_kind"] = ("event", np.array([e.kind for e in ev], dtype=object),
                           {"long_name": "event kind (analysis.events.EventKind)"})
     data["event_cycle"] = ("event", np.array([e.cycle for e in ev], dtype="int32"),
@@ -169,7 +189,7 @@ def to_netcdf_dataset(run: Run):
                             {"long_name": "event detail (text for people)"})
     ev_units = {e.units for e in ev if e.units}
     data["event_value"] = ("event", np.array([e.value for e in ev], float),
-                           {"units": ev_units.pop() if len(ev_units) == 1 else "1",
+                           {"units": cf_units(ev_units.pop()) if len(ev_units) == 1 else "1",
                             "long_name": "number carried by the event (NaN: none)",
                             "comment": "the units of each event's value are in event_units"})
     data["event_units"] = ("event", np.array([e.units for e in ev], dtype=object),
@@ -178,7 +198,7 @@ def to_netcdf_dataset(run: Run):
     units = results.get("units") if isinstance(results.get("units"), dict) else {}
     for key, value in results.items():
         name = f"result_{key}"
-        attrs = {"units": _cf_units(str(units.get(key, ""))), "long_name": f"result {key}"}
+        attrs = _cf_attrs(str(units.get(key, "")), f"result {key}")
         if f"{key}_std" in results:
             attrs["ancillary_variables"] = f"result_{key}_std"
         if key.endswith("_std"):
@@ -193,8 +213,8 @@ def to_netcdf_dataset(run: Run):
     if isinstance(sample, dict):
         for key, value in sample.items():
             if _numbers(value):
-                data[f"sample_{key}"] = ((), float(value), {"units": _cf_units(sample_units.get(key, "")),
-                                                            "long_name": f"sample {key}"})
+                data[f"sample_{key}"] = ((), float(value),
+                                         _cf_attrs(str(sample_units.get(key, "")), f"sample {key}"))
     meta = run_metadata(run)
     attrs = {"Conventions": CONVENTIONS,
              "title": f"capillab {run.protocol} run {run.uid}",
@@ -293,7 +313,9 @@ def export(run: Run, out_dir: str | Path, fmt: str = "csv") -> list[Path]:
     if fmt == "netcdf":
         p = out / f"{stem}.nc"
         ds = to_netcdf_dataset(run)
-        enc = {n: {"dtype": str} for n in ("event_kind", "event_detail", "event_units")}
+        # text as character arrays (CF 1.8, section 2.2): readers and checkers that know no
+        # variable-length strings (the CF checker, netCDF-3 era tools) read them too
+        enc = {n: {"dtype": "S1"} for n in ("event_kind", "event_detail", "event_units")}
         ds.to_netcdf(p, engine="h5netcdf", encoding=enc, invalid_netcdf=False)
         return [p]
     if fmt == "tidy-csv":

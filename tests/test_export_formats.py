@@ -96,3 +96,13 @@ def test_one_tidy_csv_with_a_metadata_header(run, tmp_path):
     assert (df["kind"] == "event").sum() == len(run.events)
     po = df[(df["kind"] == "result") & (df["name"] == "pull_off_force")]
     assert list(po["units"]) == ["N", "N"] and list(po["cycle"]) == [0, 1]
+
+
+def test_units_become_udunits():
+    """capillab's units text as the CF conventions' UDUNITS-2 units (cf-units parses them)."""
+    cf_units = pytest.importorskip("cf_units")
+    cases = {"": "1", "deg": "degree", "fraction of saturation (0-1)": "1", "m/px": "m",
+             "N per unit RH": "N", "N s/m": "N s/m", "m^3": "m^3", "deg/s": "degree/s"}
+    for text, want in cases.items():
+        assert tables.cf_units(text) == want, text
+        cf_units.Unit(want)

@@ -56,3 +56,45 @@ def test_every_protocol_file_passes_pynxtools(run_files, name):
     valid, errors, warnings = pynx_check(path)
     assert errors == [] and warnings == [], (errors, warnings)
     assert valid, name
+
+
+@pytest.mark.parametrize("name", list(protocols.PROTOCOLS))
+def test_every_protocol_exports_cf_netcdf_and_events_everywhere(run_files, name, tmp_path):
+    """netCDF4 that xarray opens with both engines, UDUNITS-2 units (cf-units, the CF
+    conventions' own units library) on every numeric variable, cf_xarray finds the time axes;
+    the events in the netCDF, CSV, Parquet and tidy-CSV exports."""
+    import pandas as pd
+    import xarray as xr
+
+    from capillab.analysis import tables
+    from capillab.analysis.runfile import read_run
+
+    cf_units = pytest.importorskip("cf_units")
+    pytest.importorskip("cf_xarray")
+    run = read_run(run_files[name][0])
+    kinds = [e.kind for e in run.events]
+    assert kinds, name                                        # every run records its events
+    (nc,) = tables.export(run, tmp_path, "netcdf")
+    for engine in ("netcdf4", "h5netcdf"):
+        with xr.open_dataset(nc, engine=engine) as ds:
+            assert list(ds["event_kind"].values) == kinds
+    with xr.open_dataset(nc, engine="netcdf4", decode_times=False) as ds:
+        assert ds.attrs["Conventions"] == "CF-1.8" and ds.attrs["uid"] == run.uid
+        numeric = [n for n in [*ds.data_vars, *ds.coords] if ds[n].dtype.kind in "fiu"]
+        bad = []
+        for n in numeric:
+            try:
+                cf_units.Unit(ds[n].attrs["units"])
+            except (KeyError, ValueError):
+                bad.append((n, ds[n].attrs.get("units")))
+        assert numeric and bad == []
+        assert {f"time_{s}" for s in run.streams} <= set(ds.cf.axes["T"])
+        assert "event_time" in ds.cf.coordinates["time"]
+    for fmt, events in (("csv", "events.csv"), ("parquet", "events.parquet")):
+        files = tables.export(run, tmp_path / fmt, fmt)
+        (p,) = [p for p in files if p.name.endswith(events)]
+        table = pd.read_csv(p) if fmt == "csv" else pd.read_parquet(p)
+        assert list(table["kind"]) == kinds, fmt
+    (tidy,) = tables.export(run, tmp_path / "tidy", "tidy-csv")
+    df = pd.read_csv(tidy, comment="#")
+    assert list(df.loc[df["kind"] == "event", "name"]) == kinds
