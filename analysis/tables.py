@@ -165,8 +165,8 @@ def to_netcdf_dataset(run: Run):
     on its own time coordinate ``time_<stream>`` ("seconds since START"), the events (dimension
     ``event``), the numeric results (``result_<key>``; per-item lists on ``result_<n>``
     dimensions, ``ancillary_variables`` naming their ``_std``) and the numeric sample values
-    (``sample_<key>``), every numeric variable with ``units``; the rest of the metadata in global
-    attributes (dicts as JSON text)."""
+    (``sample_<key>``), every numeric variable with UDUNITS-2 ``units`` (:func:`cf_units`), text
+    as character arrays; the rest of the metadata in global attributes (dicts as JSON text)."""
     import xarray as xr
 
     tu = _cf_time_units(run)
