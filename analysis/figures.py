@@ -25,6 +25,13 @@ def _plt():
     return plt
 
 
+def integer_axis(axis) -> None:
+    """Ticks on whole numbers only: for counts (cycles, dips, frames)."""
+    from matplotlib.ticker import MaxNLocator
+
+    axis.set_major_locator(MaxNLocator(integer=True))
+
+
 def scaled(units: str):
     """(factor, label) turning SI values into the axis's display unit."""
     return PREFIX.get(units, (1.0, units or "1"))
@@ -80,6 +87,7 @@ def pulloff_figures(run: Run, result: dict) -> dict:
         if model is not None and math.isfinite(model):
             ax.axhline(model * 1e6, color="k", ls="--", lw=0.8, label="model")
         ax.set_xlabel("cycle")
+        integer_axis(ax.xaxis)
         ax.set_ylabel("pull-off force (uN)")
         ax.legend()
         figs["pull_off_vs_model"] = fig
@@ -110,6 +118,7 @@ def _pulloff_per_cycle(plt, forces, result: dict):
     a1.plot(cyc, f, "o", label="measured")
     a1.errorbar(cyc, m, yerr=ms, fmt="s", mfc="none", capsize=3, label=f"model ({inputs} inputs)")
     a1.set_xlabel("cycle")
+    integer_axis(a1.xaxis)
     a1.set_ylabel("pull-off force (uN)")
     a1.legend()
     a2.plot(v, f, "o", label="measured")
@@ -260,6 +269,126 @@ def acoustic_figures(run: Run, result: dict) -> dict:
 
 
 BY_PROTOCOL["acoustic-wire"] = acoustic_figures
+
+
+def capillary_rise_figures(run: Run, result: dict) -> dict:
+    """The rise h(t) and the dynamic contact angle theta(t) measured on the images, with their
+    stds as error bars, and every fitted dynamic-angle law's h(t) and theta(t) as curves (the
+    best by AIC drawn solid), the Jurin height as a line (Lambert 2010, section 2.4: Jurin's law
+    h = 2 gamma cos(theta) / (rho g R); the dynamic laws of Hoffman-Voinov-Tanner, Jiang,
+    Bracke and Kistler)."""
+    t, h = _numbers(result.get("time")), _numbers(result.get("height"))
+    if t is None or h is None or len(t) != len(h):
+        return {}
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(6.4, 5.6))
+    hs = _numbers(result.get("height_std"))
+    a1.errorbar(t, h * 1e3, yerr=None if hs is None else hs * 1e3, fmt="o", ms=2.5, lw=0.6,
+                capsize=1.5, color="0.3", label="measured (+- 1 std)")
+    th, ths = _numbers(result.get("contact_angle")), _numbers(result.get("contact_angle_std"))
+    if th is not None and len(th) == len(t):
+        a2.errorbar(t, th, yerr=ths, fmt="o", ms=2.5, lw=0.6, capsize=1.5, color="0.3")
+    best = result.get("best_law")
+    for i, (name, law) in enumerate((result.get("laws") or {}).items()):
+        mh, ma = _numbers(law.get("model_height")), _numbers(law.get("model_contact_angle"))
+        # the curves over the (dense) points, the best on top
+        style = {"lw": 1.6 if name == best else 0.9, "ls": "-" if name == best else "--",
+                 "color": f"C{i}", "zorder": 4 if name == best else 3}
+        if mh is not None and len(mh) == len(t):
+            a1.plot(t, mh * 1e3, label=f"{name}{' (best, AIC)' if name == best else ''}", **style)
+        if ma is not None and len(ma) == len(t):
+            a2.plot(t, ma, **style)
+    jurin = result.get("jurin_height")
+    if isinstance(jurin, (int, float)) and math.isfinite(jurin):
+        a1.axhline(jurin * 1e3, color="k", ls=":", lw=0.8, label="Jurin height")
+    a1.set_ylabel("height h (mm)")
+    a2.set_ylabel("contact angle (deg)")
+    a2.set_xlabel("time since contact (s)")
+    a1.legend(fontsize=7, loc="lower right")
+    a1.set_title("capillary rise: h(t) and theta(t) with the fitted laws", fontsize=9)
+    return {"rise": fig}
+
+
+def _line_figure(title, x, y, xlabel, ylabel, slope, slope_std, label, yerr=None):
+    """Measured points against a fitted line through their means, with the line's +- 1 std
+    band from the slope's std (calibrations: the points' own stds are not recorded, the
+    slope's std carries them)."""
+    plt = _plt()
+    fig, ax = plt.subplots()
+    ax.errorbar(x, y, yerr=yerr, fmt="o", capsize=3, label="measured")
+    xx = np.linspace(min(0.0, float(np.min(x))), float(np.max(x)), 50)
+    b = float(np.mean(y) - slope * np.mean(x))
+    ax.plot(xx, slope * xx + b, "-", lw=1, label=label)
+    if slope_std and math.isfinite(slope_std):
+        lo, hi = (slope - slope_std) * xx + b, (slope + slope_std) * xx + b
+        ax.fill_between(xx, lo, hi, alpha=0.25, lw=0, label="+- 1 std of the slope")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7)
+    return fig
+
+
+def calibrate_beam_figures(run: Run, result: dict) -> dict:
+    """Weight m g against the beam's deflection, and the fitted spring F = k d (Hooke's law;
+    the beam as in Lambert 2010, section 6.2, a cantilever force sensor)."""
+    m, d = _numbers(result.get("masses")), _numbers(result.get("deflection"))
+    k = result.get("stiffness")
+    if m is None or d is None or len(m) != len(d) or not isinstance(k, (int, float)):
+        return {}
+    from .closed_form import G
+
+    # the line in display units: uN against um, so the slope k (N/m) is the same number
+    fig = _line_figure("calibrate-beam: weight against deflection", -d * 1e6, m * G * 1e6,
+                       "deflection -d (um)", "weight m g (uN)", k, result.get("stiffness_std"),
+                       f"fit k = {plus_minus(k, result.get('stiffness_std'))} N/m")
+    return {"stiffness": fig}
+
+
+def calibrate_displacement_sensor_figures(run: Run, result: dict) -> dict:
+    """The sensor's reading against the stage's encoder at each step, and the fitted line
+    whose slope corrects the sensor's scale."""
+    x, y = _numbers(result.get("encoder")), _numbers(result.get("reading"))
+    a = result.get("slope")
+    if x is None or y is None or len(x) != len(y) or not isinstance(a, (int, float)):
+        return {}
+    fig = _line_figure("calibrate-displacement-sensor: reading against encoder", x * 1e6, y * 1e6,
+                       "stage encoder (um)", "sensor reading (um)", a, result.get("slope_std"),
+                       f"fit slope {plus_minus(a, result.get('slope_std'))}")
+    return {"scale": fig}
+
+
+def calibrate_force_sensor_figures(run: Run, result: dict) -> dict:
+    """The sensor's reading under each proof mass against the weight m g, and the fitted line
+    (its slope corrects the sensitivity)."""
+    m, f = _numbers(result.get("masses")), _numbers(result.get("load_force"))
+    s, s0 = result.get("sensitivity"), result.get("sensitivity_driver")
+    if m is None or f is None or len(m) != len(f) or not all(isinstance(v, (int, float)) for v in (s, s0)):
+        return {}
+    from .closed_form import G
+
+    std = result.get("sensitivity_std")
+    fig = _line_figure("calibrate-force-sensor: reading against weight", m * G * 1e6, f * 1e6,
+                       "weight m g (uN)", "sensor reading (uN)", s / s0,
+                       None if not isinstance(std, (int, float)) else std / s0,
+                       f"fit sensitivity {plus_minus(s, std)} V/N")
+    return {"sensitivity": fig}
+
+
+def plus_minus(value, std) -> str:
+    """``value +- std``: the std to two significant digits, the value to the same decimal;
+    the value to 4 significant digits when the std is below its last one or missing."""
+    if not isinstance(std, (int, float)) or not math.isfinite(std) or std <= 0:
+        return f"{value:.4g}"
+    decimals = 1 - int(math.floor(math.log10(std)))
+    if value and decimals > 4 - int(math.floor(math.log10(abs(value)))) + 3:
+        return f"{value:.4g} +- {std:.2g}"
+    return f"{value:.{max(decimals, 0)}f} +- {std:.{max(decimals, 0)}f}"
+
+
+BY_PROTOCOL.update({"capillary-rise": capillary_rise_figures, "calibrate-beam": calibrate_beam_figures,
+                    "calibrate-displacement-sensor": calibrate_displacement_sensor_figures,
+                    "calibrate-force-sensor": calibrate_force_sensor_figures})
 
 
 def _numbers(value) -> np.ndarray | None:

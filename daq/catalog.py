@@ -44,6 +44,7 @@ ENV_URL = "CAPILLAB_CATALOG"
 RUN_COLUMNS = ("uid", "protocol", "status", "reason", "start_time", "end_time", "duration",
                "operator", "format_version", "capillab_version", "git_commit", "simulated",
                "analysis_versions")
+JSON_COLUMNS = ("sample", "settings", "results", "units")
 TIME_COLUMNS = {"start_time": "start_epoch", "end_time": "end_epoch"}
 NUMERIC_COLUMNS = ("duration", "analysis_versions")
 OPS = ("<=", ">=", "!=", "=", "<", ">")
@@ -237,29 +238,32 @@ class Catalog:
 
     def query(self, where: str = "", limit: int | None = None) -> list[dict]:
         """The runs matching ``where`` (see the module doc), oldest first, each with its paths."""
-        from sqlalchemy import select
+        from sqlalchemy import String, func, literal, select
 
-        clauses = parse_where(where)
-        cond = [self._condition(c) for c in clauses]
+        cond = [self._condition(c) for c in parse_where(where)]
         r = self.runs.c
-        stmt = select(self.runs).where(*cond).order_by(r.start_epoch, r.uid)
+        # the four JSON columns come as one JSON array: one decode per row, not four (decoding
+        # is most of a large answer's time)
+        packed = literal("[", String)
+        for i, k in enumerate(JSON_COLUMNS):
+            packed = packed + ("," if i else "") + func.coalesce(r[k], "{}")
+        packed = (packed + "]").label("packed")
+        stmt = select(*[r[k] for k in RUN_COLUMNS], packed).where(*cond).order_by(r.start_epoch, r.uid)
         if limit:
             stmt = stmt.limit(limit)
+        f = self.files.c
         with self.engine.connect() as cx:
-            rows = [dict(row._mapping) for row in cx.execute(stmt)]
-            uids = [row["uid"] for row in rows]
+            rows = cx.execute(stmt).all()
             paths: dict[str, list[str]] = {}
-            for i in range(0, len(uids), 500):
-                for fr in cx.execute(select(self.files.c.uid, self.files.c.path)
-                                     .where(self.files.c.uid.in_(uids[i:i + 500]))
-                                     .order_by(self.files.c.path)):
-                    paths.setdefault(fr.uid, []).append(fr.path)
+            chosen = select(stmt.subquery().c.uid)
+            for uid, path in cx.execute(select(f.uid, f.path).where(f.uid.in_(chosen)).order_by(f.path)):
+                paths.setdefault(uid, []).append(path)
         out = []
+        n = len(RUN_COLUMNS)
         for row in rows:
-            rec = {k: row[k] for k in RUN_COLUMNS}
-            for k in ("sample", "settings", "results", "units"):
-                rec[k] = json.loads(row[k]) if row[k] else {}
-            rec["paths"] = paths.get(row["uid"], [])
+            rec = dict(zip(RUN_COLUMNS, row[:n]))
+            rec.update(zip(JSON_COLUMNS, json.loads(row[n])))
+            rec["paths"] = paths.get(rec["uid"], [])
             out.append(rec)
         return out
 
@@ -286,6 +290,8 @@ class Catalog:
                 return _compare(col, op, text.lower() in ("true", "1", "yes"))
             return _compare(col, op, text)
         v = self.values.c
+        # a correlated EXISTS, probed per run in start-time order: a first page stops after its
+        # rows (an IN (subquery) would first gather every matching uid)
         base = [v.uid == self.runs.c.uid, v.kind == kind, v.key == key]
         number = _try_number(text)
         units = self._units_of(kind, key)

@@ -1,8 +1,9 @@
 """The run catalogue (issue 28): run files indexed incrementally into SQLite beside the runs or
 a PostgreSQL server (one the test starts itself, in a temporary directory, as an unprivileged
 user); queries by protocol, status, time, sample keys, settings and results with units; the
-same rows on both; 10,000 runs answer in <= 0.1 s on SQLite; a moved or copied file is found
-again by its uid; a password is never printed."""
+same rows on both (benchmarks/catalog.py times 10,000 runs on each); a moved or copied file is
+found again by its uid; a password is never printed."""
+import contextlib
 import json
 import os
 import pwd
@@ -10,7 +11,6 @@ import shutil
 import socket
 import subprocess
 import tempfile
-import time
 import uuid
 from pathlib import Path
 
@@ -184,32 +184,32 @@ def synthetic_records(n: int) -> list[dict]:
     return out
 
 
+#: enough runs for every query to find some; benchmarks/catalog.py times 10,000
+MANY = 2000
+
+
 @pytest.fixture(scope="module")
 def many():
-    return synthetic_records(10_000)
+    return synthetic_records(MANY)
 
 
-def _timed(cat, where, limit=None):
-    best, rows = float("inf"), None
-    for _ in range(5):                    # the best of five: the machine is shared
-        t = time.perf_counter()
-        rows = cat.query(where, limit=limit)
-        best = min(best, time.perf_counter() - t)
-    return best, rows
-
-
-def test_ten_thousand_runs_answer_within_a_tenth_of_a_second_on_sqlite(many, tmp_path):
+def test_queries_over_many_runs_give_the_right_rows(many, tmp_path):
+    """Each query's rows are exactly the runs that satisfy it (checked against the records
+    themselves), oldest first; how fast they come is benchmarks/catalog.py's business."""
     cat = Catalog(resolve_url(str(tmp_path / "big.sqlite")))
     cat.add_records(many)
     where = "protocol = pull-off and sample.liquid = water and pull_off_force_mean > 250 uN"
-    seconds, rows = _timed(cat, where)
-    assert 100 < len(rows) < 1000
-    assert all(r["protocol"] == "pull-off" and r["sample"]["liquid"] == "water"
-               and r["results"]["pull_off_force_mean"] > 250e-6 for r in rows)
-    assert seconds <= 0.1, f"{seconds:.3f} s for {len(rows)} rows"
-    for q in QUERIES:               # the first page of any query (big answers cost their rows)
-        seconds, rows = _timed(cat, q, limit=100)
-        assert seconds <= 0.1, (q, seconds)
+    rows = cat.query(where)
+    want = [r["run"]["uid"] for r in many if r["run"]["protocol"] == "pull-off"
+            and json.loads(r["run"]["sample"])["liquid"] == "water"
+            and json.loads(r["run"]["results"])["pull_off_force_mean"] > 250e-6]
+    assert 20 < len(want) and [r["uid"] for r in rows] == want
+    path_of = {r["run"]["uid"]: r["file"]["path"] for r in many}
+    assert all(r["paths"] == [path_of[r["uid"]]] for r in rows)
+    for q in QUERIES:
+        page = cat.query(q, limit=100)
+        assert 0 < len(page) <= 100, q
+        assert page == cat.query(q)[:100], q
     cat.close()
 
 
@@ -249,13 +249,15 @@ def _pg_user() -> str | None:
 PG_PASSWORD = "s3cret-" + uuid.uuid4().hex[:8]
 
 
-@pytest.fixture(scope="module")
-def postgres():
-    """(url without password, pgpass file) of a PostgreSQL server started for these tests."""
-    pytest.importorskip("psycopg", reason="psycopg is not installed (pip install 'psycopg[binary]')")
+@contextlib.contextmanager
+def postgres_server():
+    """(url without password, pgpass file) of a PostgreSQL server started in a temporary
+    directory for as long as the block runs (benchmarks/catalog.py uses it too); None when the
+    server binaries are not on this machine."""
     bindir = _pg_bin()
     if bindir is None:
-        pytest.skip("PostgreSQL server binaries (initdb, pg_ctl) not found")
+        yield None
+        return
     # not under pytest's folder: it is 0700 root's, and the server's user must reach its own
     base = Path(tempfile.mkdtemp(prefix="capillab-pg-"))
     data, sock = base / "data", base / "sock"
@@ -287,6 +289,16 @@ def postgres():
         shutil.rmtree(base, ignore_errors=True)
 
 
+@pytest.fixture(scope="module")
+def postgres():
+    """(url without password, pgpass file) of a PostgreSQL server started for these tests."""
+    pytest.importorskip("psycopg", reason="psycopg is not installed (pip install 'psycopg[binary]')")
+    with postgres_server() as server:
+        if server is None:
+            pytest.skip("PostgreSQL server binaries (initdb, pg_ctl) not found")
+        yield server
+
+
 def _new_database(url: str, name: str) -> str:
     """A fresh database on the test server: its URL."""
     from sqlalchemy import create_engine, text
@@ -306,7 +318,7 @@ def test_postgres_gives_the_same_rows_as_sqlite(postgres, many, tmp_path, monkey
     lite = Catalog(resolve_url(str(tmp_path / "same.sqlite")))
     pg = Catalog(resolve_url(url))
     for cat in (lite, pg):
-        cat.add_records(many[:3000])
+        cat.add_records(many)
     for q in QUERIES:
         a, b = lite.query(q), pg.query(q)
         assert [r["uid"] for r in a] == [r["uid"] for r in b], q

@@ -98,3 +98,40 @@ def test_every_protocol_exports_cf_netcdf_and_events_everywhere(run_files, name,
     (tidy,) = tables.export(run, tmp_path / "tidy", "tidy-csv")
     df = pd.read_csv(tidy, comment="#")
     assert list(df.loc[df["kind"] == "event", "name"]) == kinds
+
+
+#: the report's headline figure per protocol, and how its uncertainty shows: "points" (error
+#: bars from the points' own stds) or "band" (calibrations record no per-point std: the fitted
+#: line's +- 1 std band from the slope's). Not yet here: pull-off (its model is per-cycle points,
+#: not the model F(d) curve), the lateral and shock-absorber figures (no per-point stds) and the
+#: protocols with no figure of their own
+HEADLINE_FIGURES = {"harmonic": ("bode", "points"),
+                    "afm-pull-off": ("headline", "points"), "acoustic-wire": ("acoustic_force", "points"),
+                    "capillary-rise": ("rise", "points"), "calibrate-beam": ("stiffness", "band"),
+                    "calibrate-displacement-sensor": ("scale", "band"),
+                    "calibrate-force-sensor": ("sensitivity", "band")}
+
+
+@pytest.mark.parametrize("name", list(HEADLINE_FIGURES))
+def test_the_report_figure_has_the_model_curve_and_error_bars(run_files, name):
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import PolyCollection
+    from matplotlib.container import ErrorbarContainer
+
+    from capillab.analysis.figures import figures_for
+    from capillab.analysis.runfile import read_run
+
+    run = read_run(run_files[name][0])
+    key, how = HEADLINE_FIGURES[name]
+    figs = figures_for(run, run.results, protocols.load(name).NEXUS_PLOT)
+    assert key in figs, (name, list(figs))
+    axes = figs[key].axes
+    curves = [ln for ax in axes for ln in ax.get_lines()
+              if len(ln.get_xdata()) >= 2 and any(w in ln.get_label() for w in ("model", "fit", "best"))]
+    assert curves, name
+    if how == "points":
+        bars = [c for ax in axes for c in ax.containers if isinstance(c, ErrorbarContainer) and c.has_yerr]
+        assert bars, name
+    else:
+        assert any(isinstance(c, PolyCollection) for ax in axes for c in ax.collections), name
+    plt.close("all")
