@@ -130,6 +130,25 @@ def headline(row: dict) -> dict:
     return out
 
 
+#: how long a ``--scheduler`` address may take to answer before the batch gives up
+SCHEDULER_TIMEOUT = "5s"
+
+
+def quiet_dask() -> None:
+    """dask's loggers at warning level unless capillab runs with ``-v`` (its root logger at
+    debug): a batch prints its table, not the cluster's life story. The worker processes get
+    the same level through dask's configuration."""
+    import logging
+
+    import dask
+
+    if logging.getLogger().getEffectiveLevel() <= logging.DEBUG:
+        return
+    for name in ("distributed", "bokeh", "tornado"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+    dask.config.set({"logging": {"distributed": "warning", "bokeh": "error", "tornado": "error"}})
+
+
 def analyse_many(paths: list[Path], settings: dict, sample: dict, write: bool, jobs: int = 1,
                  scheduler: str | None = None, progress: bool = True) -> list[dict]:
     """Every file's row, in the order given. ``jobs`` > 1 or a ``scheduler`` runs on
@@ -139,14 +158,26 @@ def analyse_many(paths: list[Path], settings: dict, sample: dict, write: bool, j
     if jobs <= 1 and not scheduler:
         return [analyse_path(str(p), settings, sample, write)
                 for p in tqdm(paths, disable=not progress, unit="file")]
+    import logging
+
+    import dask
     from dask.distributed import Client, LocalCluster, as_completed
 
+    quiet_dask()
     cluster = None
     if scheduler:
-        client = Client(scheduler)
+        try:
+            client = Client(scheduler, timeout=SCHEDULER_TIMEOUT)
+        except (OSError, TimeoutError) as exc:
+            raise ConnectionError(f"--scheduler {scheduler}: no dask scheduler answered within "
+                                  f"{SCHEDULER_TIMEOUT} ({type(exc).__name__})") from None
     else:
-        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
-                               dashboard_address=None, host="127.0.0.1")
+        # no dashboard: dashboard_address None turns off its pages, and the scheduler's own
+        # HTTP server (health, metrics) listens on a free loopback port instead of :8787
+        with dask.config.set({"distributed.scheduler.dashboard.address": "127.0.0.1:0"}):
+            cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, host="127.0.0.1",
+                                   scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
         client = Client(cluster)
     try:
         futures = [client.submit(analyse_path, str(p), settings, sample, write, pure=False) for p in paths]
@@ -162,4 +193,8 @@ def analyse_many(paths: list[Path], settings: dict, sample: dict, write: bool, j
     finally:
         client.close()
         if cluster is not None:
+            # our own workers, done: one slow to exit on a loaded machine is killed, which is
+            # shutdown, not news (its warning stays under -v)
+            if logging.getLogger().getEffectiveLevel() > logging.DEBUG:
+                logging.getLogger("distributed.nanny").setLevel(logging.ERROR)
             cluster.close()

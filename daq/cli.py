@@ -200,6 +200,9 @@ def main(argv=None) -> int:
     except ValueError as exc:   # model domain errors and similar user mistakes
         print(f"capillab: {exc}", file=sys.stderr)
         return 2
+    except ConnectionError as exc:   # a dask scheduler (or other service) that does not answer
+        print(f"capillab: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("capillab: interrupted", file=sys.stderr)
         return 1
