@@ -218,11 +218,6 @@ def shock_absorber_figures(run: Run, result: dict) -> dict:
     return {"characteristic": fig}
 
 
-BY_PROTOCOL = {"pull-off": pulloff_figures, "harmonic": harmonic_figures,
-               "lateral-static": lateral_static_figures, "lateral-dynamic": lateral_dynamic_figures,
-               "shock-absorber": shock_absorber_figures}
-
-
 def acoustic_figures(run: Run, result: dict) -> dict:
     """Lambert 2010 figure 5.21: the axial acoustic force F_ac = -F_wire against the sphere
     position z0 with its uncertainty, the model at the measured pressure, the stable positions
@@ -257,9 +252,6 @@ def acoustic_figures(run: Run, result: dict) -> dict:
     ax.set_title("axial acoustic radiation force (Lambert 2010, fig. 5.21)", fontsize=9)
     ax.legend(fontsize=7, loc="best")
     return {"acoustic_force": fig}
-
-
-BY_PROTOCOL["acoustic-wire"] = acoustic_figures
 
 
 def _numbers(value) -> np.ndarray | None:
@@ -298,14 +290,14 @@ def headline_figure(run: Run, result: dict, signal: str, axis: str):
     return fig
 
 
-def figures_for(run: Run, result: dict | None, headline: tuple[str, str] | None = None) -> dict:
-    """Every figure of a run: its streams, then its protocol's own; a protocol with no figure
-    of its own gets its ``headline`` relation (signal, axis: results keys) drawn from the
-    results."""
+def figures_for(run: Run, result: dict | None, headline: tuple[str, str] | None = None,
+                own=None) -> dict:
+    """Every figure of a run: its streams, then its protocol's ``own`` figures (``(run,
+    results) -> {name: Figure}``, the protocol's ``VIEWS.figures``); a protocol with none gets
+    its ``headline`` relation (signal, axis: results keys) drawn from the results."""
     figs = {"streams": streams_figure(run)}
-    maker = BY_PROTOCOL.get(run.protocol)
-    if maker is not None and result:
-        figs.update(maker(run, result))
+    if own is not None and result:
+        figs.update(own(run, result))
     elif result and headline and not any(k.startswith("streams:") for k in headline):
         fig = headline_figure(run, result, *headline)
         if fig is not None:

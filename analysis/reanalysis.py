@@ -1,6 +1,7 @@
 """Reanalysis of a recorded run with new parameters: settings (detection thresholds, fit
 options) and sample values (contact angles, volume, liquid) override what was recorded, and
-pull-off phases are re-detected from the streams (analysis.pulloff_detect)."""
+what the protocol derived from the streams while recording is derived again, by the entry point
+its views declare (``VIEWS.redetect``: pull-off's phases by analysis.pulloff_detect)."""
 from __future__ import annotations
 
 import dataclasses
@@ -54,8 +55,10 @@ def _event(d) -> Event:
 
 def reanalyze(run: Run, protocol_cls, settings: dict | None = None, sample: dict | None = None,
               redetect: bool = True) -> tuple[dict, dict]:
-    """(results, changed) of ``protocol_cls.analyze`` on the run with the overrides."""
+    """(results, changed) of ``protocol_cls.analyze`` on the run with the overrides, after the
+    protocol's ``VIEWS.redetect`` (when it declares one and ``redetect``)."""
     new, changed = with_overrides(run, settings, sample)
-    if redetect and run.protocol == "pull-off":
-        new = redetect_pulloff(new)
+    again = protocol_cls.VIEWS.redetect
+    if redetect and again is not None:
+        new = again(new)
     return protocol_cls.analyze(new), changed

@@ -21,7 +21,7 @@ NeXus terms and links to the raw data:
 - ``/entry/analysis_vNNN`` (NXprocess): each analysis version, its program, version, date and
   code identity;
 - ``/entry/main`` (NXdata, the ``@default``): the protocol's headline relation as the protocol
-  declares it (``Protocol.NEXUS_PLOT``: signal and axis, results keys or ``streams:<name>``),
+  declares it (``Protocol.VIEWS.nexus_plot``: signal and axis, results keys or ``streams:<name>``),
   with ``<signal>_errors`` from ``<signal>_std``; the first stream against time when the
   protocol declares none or its results lack the keys.
 
@@ -76,7 +76,7 @@ def _plot_spec(protocol: str):
     try:
         from capillab import protocols
 
-        return protocols.load(protocol).NEXUS_PLOT
+        return protocols.load(protocol).VIEWS.nexus_plot
     except (KeyError, ImportError):
         return None
 

@@ -78,10 +78,10 @@ def write_report(path: str | Path, out_dir: str | Path, fmt: str = "html") -> Pa
     out.mkdir(parents=True, exist_ok=True)
     stem = Path(path).stem
     try:
-        headline = protocols.load(run.protocol).NEXUS_PLOT
+        views = protocols.load(run.protocol).VIEWS
     except KeyError:
-        headline = None
-    figs = figures_for(run, result, headline)
+        views = protocols.Views()
+    figs = figures_for(run, result, views.nexus_plot, views.figures)
     if fmt == "pdf":
         from matplotlib.backends.backend_pdf import PdfPages
 

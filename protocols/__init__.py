@@ -8,7 +8,12 @@ from __future__ import annotations
 
 import importlib
 
-PROTOCOLS = {
+from .views import LivePlot, Views
+
+__all__ = ["PROTOCOLS", "SUMMARIES", "LivePlot", "Views", "load", "register", "summary"]
+
+#: name -> "module:Class" in this package, or the class itself (``register``)
+PROTOCOLS: dict = {
     "pull-off": "pull_off:PullOff",
     "harmonic": "harmonic:Harmonic",
     "lateral-static": "lateral:LateralStatic",
@@ -88,7 +93,17 @@ def summary(name: str, cls=None) -> str:
     return para if end < 0 else para[:end + 1]
 
 
+def register(cls):
+    """Make the protocol class ``cls`` known by its NAME, beside the modules of PROTOCOLS (a
+    protocol defined outside this package: a lab's own, or a test's); returns ``cls``."""
+    PROTOCOLS[cls.NAME] = cls
+    return cls
+
+
 def load(name: str):
     """The protocol class called ``name``; KeyError if there is none."""
-    module, cls = PROTOCOLS[name].split(":")
+    entry = PROTOCOLS[name]
+    if isinstance(entry, type):
+        return entry
+    module, cls = entry.split(":")
     return getattr(importlib.import_module(f"capillab.protocols.{module}"), cls)

@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 
 from capillab import clock
-from capillab.analysis import acoustic
+from capillab.analysis import acoustic, figures
 from capillab.daq.errors import ConfigError, RunFailed
 from capillab.daq.settings import Setting
 from capillab.drivers.errors import LimitError
@@ -52,13 +52,13 @@ from capillab.drivers.interfaces import (
 )
 
 from .acquire import blocks
-from .base import Protocol, camera_frame_size
+from .base import Protocol, Views, camera_frame_size
 from .motion import prepare_stage, wait_on_target
 
 
 class AcousticWire(Protocol):
     NAME = "acoustic-wire"
-    NEXUS_PLOT = ("acoustic_force", "position")   # NeXus default plot (daq/nexus.py): signal, axis
+    VIEWS = Views(nexus_plot=("acoustic_force", "position"), figures=figures.acoustic_figures)
     BENCH = "acoustic"
     SETTINGS = {
         "start": Setting(0.0, "m", help="stage position of the first step"),

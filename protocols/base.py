@@ -1,10 +1,17 @@
 """What every protocol is: NAME, BENCH (its simulated bench), SETTINGS (the schema), ROLES
 (role -> the capabilities it needs) and OPTIONAL_ROLES, STREAMS, ``run(ctx)``,
-``analyze(run)`` and ``summary(result)``. Pauses call ``hold`` (stop the actuators where they
-are), ``idle`` (keep recording) and ``resume``."""
+``analyze(run)`` and ``summary(result)``; VIEWS (protocols/views.py) declares what the window,
+the NeXus writer, the report and reanalysis show of it. Pauses call ``hold`` (stop the
+actuators where they are), ``idle`` (keep recording) and ``resume``."""
 from __future__ import annotations
 
+import dataclasses
+
 from capillab import clock
+
+from .views import LivePlot, Views
+
+__all__ = ["LivePlot", "Protocol", "Views", "camera_frame_size"]
 
 
 class Protocol:
@@ -15,10 +22,16 @@ class Protocol:
     OPTIONAL_ROLES: dict[str, tuple[type, ...]] = {}
     STREAMS: dict[str, str] = {}
     SOURCES: dict[str, str] = {}          # stream -> the role whose instrument delivers it
-    #: the run file's NeXus default plot, the protocol's headline relation: (signal, axis), each
-    #: a results key (``<signal>_std`` gives the error bars) or ``streams:<name>``; None: the
-    #: first stream against time (daq/nexus.py)
-    NEXUS_PLOT: tuple[str, str] | None = None
+    #: what the window, the NeXus writer, the report and reanalysis show (protocols/views.py)
+    VIEWS: Views = Views()
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        # a protocol written before Views declares its NeXus default plot as NEXUS_PLOT alone:
+        # it keeps that plot
+        legacy = cls.__dict__.get("NEXUS_PLOT")
+        if legacy is not None and "VIEWS" not in cls.__dict__:
+            cls.VIEWS = dataclasses.replace(cls.VIEWS, nexus_plot=tuple(legacy))
 
     def __init__(self, settings: dict):
         self.s = settings

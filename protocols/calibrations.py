@@ -30,7 +30,7 @@ from capillab.drivers.interfaces import (
     Positioner,
 )
 
-from .base import Protocol
+from .base import Protocol, Views
 from .lateral import record
 from .motion import prepare_stage, wait_on_target
 
@@ -62,7 +62,7 @@ def _sensor_identity(run, role: str) -> dict:
 
 class CalibrateBeam(Protocol):
     NAME = "calibrate-beam"
-    NEXUS_PLOT = ("deflection", "masses")   # NeXus default plot (daq/nexus.py): signal, axis
+    VIEWS = Views(nexus_plot=("deflection", "masses"))
     BENCH = "pull-off"
     STREAMS = {"deflection": "m"}
     ROLES = {"stage": (Positioner,), "force": (BeamForceSensor,)}

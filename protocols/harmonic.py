@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from capillab.analysis import harmonic
+from capillab.analysis import figures, harmonic
 from capillab.daq.errors import ConfigError, RunFailed
 from capillab.daq.settings import Setting
 from capillab.drivers.errors import LimitError
@@ -24,7 +24,7 @@ from capillab.drivers.interfaces import (
 )
 
 from .acquire import blocks, guarded_force
-from .base import Protocol
+from .base import LivePlot, Protocol, Views
 
 
 def parse_frequencies(text: str) -> list[float]:
@@ -38,9 +38,20 @@ def parse_frequencies(text: str) -> list[float]:
         raise ConfigError(f"setting frequencies: give start:stop:count (log) or a comma list, got {s!r}") from None
 
 
+def _live_plot_options(settings: dict) -> dict:
+    """The live gain-and-phase plot's frequencies from the settings; none while they are invalid
+    (the form marks them)."""
+    try:
+        return {"frequencies": parse_frequencies(settings.get("frequencies", "1:1000:7"))}
+    except ConfigError:
+        return {"frequencies": []}
+
+
 class Harmonic(Protocol):
     NAME = "harmonic"
-    NEXUS_PLOT = ("gain", "frequencies")   # NeXus default plot (daq/nexus.py): signal, axis
+    VIEWS = Views(nexus_plot=("gain", "frequencies"),
+                  live_plot=LivePlot("gain-phase", "gain and phase", options=_live_plot_options),
+                  camera=("bridge", True), figures=figures.harmonic_figures)
     BENCH = "harmonic"
     SETTINGS = {
         "frequencies": Setting("1:1000:7", kind=str, each="Hz", gt=0, help="start:stop:count (log-spaced, Hz) or f1,f2,..."),

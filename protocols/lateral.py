@@ -9,14 +9,14 @@ input.
 """
 from __future__ import annotations
 
-from capillab.analysis import lateral_fit
+from capillab.analysis import figures, lateral_fit
 from capillab.daq.errors import ConfigError
 from capillab.daq.settings import Setting
 from capillab.daq.units import parse_range
 from capillab.drivers.interfaces import BufferedInput, ChannelDisplacementSensor, Positioner
 
 from .acquire import blocks
-from .base import Protocol
+from .base import LivePlot, Protocol, Views
 from .motion import prepare_stage, wait_on_target
 
 
@@ -51,7 +51,7 @@ class _Lateral(Protocol):
 
 class LateralStatic(_Lateral):
     NAME = "lateral-static"
-    NEXUS_PLOT = ("force", "shift")   # NeXus default plot (daq/nexus.py): signal, axis
+    VIEWS = Views(nexus_plot=("force", "shift"), figures=figures.lateral_static_figures)
     SETTINGS = {**_Lateral.COMMON,
                 "shifts": Setting("0um:60um:7", kind=str, each="m", help="pad shifts e, start:stop:count or one value"),
                 "settle": Setting(2.0, "s", ge=0, help="wait after each step"),
@@ -100,6 +100,7 @@ class LateralStatic(_Lateral):
 
 class LateralDynamic(_Lateral):
     NAME = "lateral-dynamic"
+    VIEWS = Views(live_plot=LivePlot("decay", "decay"), figures=figures.lateral_dynamic_figures)
     SETTINGS = {**_Lateral.COMMON,
                 "displacement": Setting(200e-6, "m", gt=0, help="how far the shuttle is pushed before release"),
                 "repeats": Setting(3, kind=int, ge=1, help="releases"),

@@ -34,13 +34,13 @@ from capillab.drivers.interfaces import (
 )
 
 from . import calibrate_lever as cl
-from .base import Protocol
+from .base import Protocol, Views
 from .motion import BoundedMove
 
 
 class AfmPullOff(Protocol):
     NAME = "afm-pull-off"
-    NEXUS_PLOT = ("pull_off_force", "humidity")   # NeXus default plot (daq/nexus.py): signal, axis
+    VIEWS = Views(nexus_plot=("pull_off_force", "humidity"))
     BENCH = "afm"
     STREAMS = {"lever_signal": "V", "stage_position": "m", "thermal": "V", "humidity": "1", "temperature": "K"}
     SOURCES = {"lever_signal": "lever", "stage_position": "stage", "thermal": "daq", "humidity": "hygrometer",

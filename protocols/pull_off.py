@@ -9,7 +9,7 @@ import functools
 import math
 
 from capillab import clock
-from capillab.analysis import pulloff
+from capillab.analysis import figures, pulloff, reanalysis
 from capillab.analysis.events import EventKind
 from capillab.daq.errors import ConfigError, RunFailed
 from capillab.daq.settings import Setting
@@ -22,7 +22,7 @@ from capillab.drivers.interfaces import (
     Tareable,
 )
 
-from .base import Protocol
+from .base import LivePlot, Protocol, Views
 from .motion import BoundedMove, clamped_travel, prepare_stage
 
 
@@ -33,9 +33,22 @@ def _reads_a_beam(cls: type) -> bool:
     return issubclass(cls, BeamForceSensor)
 
 
+def _live_model(sample: dict) -> dict | None:
+    """The model pull-off force and rupture distance for the bench's sample (the live plot's
+    line and table column; about a second of solver time); None without a liquid."""
+    if not sample.get("liquid"):
+        return None
+    return {k: float(v) for k, v in pulloff.model_for_sample(sample).items()}
+
+
 class PullOff(Protocol):
     NAME = "pull-off"
-    NEXUS_PLOT = ("streams:force", "streams:stage_position")   # NeXus default plot (daq/nexus.py): signal, axis
+    VIEWS = Views(
+        nexus_plot=("streams:force", "streams:stage_position"),
+        live_plot=LivePlot("force-position", "force vs position", model=_live_model),
+        # the top solid moves with the gap, so its dry reference's faces do not fit later frames
+        camera=("bridge", False),
+        figures=figures.pulloff_figures, redetect=reanalysis.redetect_pulloff)
     BENCH = "pull-off"
     STREAMS = {"force": "N", "deflection": "m", "stage_position": "m"}
     ROLES = {"force": (ForceSensor,), "stage": (Positioner,)}

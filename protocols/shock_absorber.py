@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from capillab.analysis import figures
 from capillab.analysis import shock_absorber as model
 from capillab.analysis.events import EventKind
 from capillab.daq.errors import ConfigError, RunFailed
@@ -39,7 +40,7 @@ from capillab.drivers.interfaces import (
 )
 
 from .acquire import blocks
-from .base import Protocol
+from .base import Protocol, Views
 from .calibrations import write_calibration
 from .motion import BoundedMove, clamped_travel, prepare_stage, wait_on_target
 
@@ -180,6 +181,7 @@ def read_calibration(path: str) -> dict:
 
 class ShockAbsorber(Protocol):
     NAME = "shock-absorber"
+    VIEWS = Views(figures=figures.shock_absorber_figures)
     BENCH = "shock"
     STREAMS = {"dz": "m", "dx": "m", "stage_z": "m", "stage_x": "m",
                "point_position": "m", "point_dz": "m", "point_dx": "m", "point_dz_std": "m", "point_dx_std": "m"}

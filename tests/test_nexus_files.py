@@ -128,7 +128,7 @@ def test_silx_finds_the_default_plot(run_file):
 
 
 def test_a_declared_results_plot_has_error_bars(tmp_path):
-    """A protocol's NEXUS_PLOT of results keys: the signal, its axis and <signal>_errors."""
+    """A protocol's VIEWS.nexus_plot of results keys: the signal, its axis and <signal>_errors."""
     from capillab.daq.nexus import write_default_plot
 
     path = tmp_path / "afm.h5"

@@ -44,6 +44,6 @@ def test_every_protocol_file_validates(run_files, name):
         assert len(e["instrument"]) > 1            # name + at least one instrument
         nx = silx_nxdata.get_default(f)
         assert nx is not None and nx.is_valid, name
-        spec = protocols.load(name).NEXUS_PLOT
+        spec = protocols.load(name).VIEWS.nexus_plot
         if spec and "analyses" in f and not spec[0].startswith("streams:"):
             assert e["main"].attrs["signal"] == spec[0]

@@ -1,5 +1,5 @@
 """Reports (issue 28): a protocol with no figure of its own gets its headline relation (its
-NEXUS_PLOT) with error bars and the model curve; the PDF carries the HTML's tables."""
+VIEWS.nexus_plot) with error bars and the model curve; the PDF carries the HTML's tables."""
 import re
 
 import h5py

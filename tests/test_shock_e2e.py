@@ -139,8 +139,9 @@ def test_without_a_calibration_the_nominal_stiffness_is_flagged():
 def test_the_characteristic_figure(shock):
     """Figure 5.33's kind: force against the setting displacement, load and unload, both axes."""
     from capillab.analysis.figures import figures_for
+    from capillab.protocols.shock_absorber import ShockAbsorber
 
-    figs = figures_for(read_run(shock["run_file"]), shock["analysis"])
+    figs = figures_for(read_run(shock["run_file"]), shock["analysis"], own=ShockAbsorber.VIEWS.figures)
     fig = figs["characteristic"]
     assert len(fig.axes) == 2
     assert all(len(ax.lines) == 4 for ax in fig.axes)      # load, unload and the two fitted lines

@@ -10,6 +10,9 @@
   points exist. Live points are not corrected for the force sensor's own response; the
   analysis after the run is.
 - ``DecayPlot``: lateral-dynamic's newest release with the fitted ring-down and envelope.
+- ``XYPlot``: one stream against another, for a protocol that declares no plot of its own kind.
+- ``live_plot``: the widget of a protocol's declared ``LivePlot`` (protocols/views.py), by its
+  kind in ``PLOTS``.
 - The camera view is in ``camera.py``.
 """
 from __future__ import annotations
@@ -39,6 +42,12 @@ class StreamPlots(pg.GraphicsLayoutWidget):
         self._trip_lines: list = []
         self.tripped = ""
         self.points_drawn = 0
+        #: the streams plotted (the protocol's ``VIEWS.live_streams``); None: every stream
+        self.only: tuple[str, ...] | None = None
+
+    def shown(self, source) -> list[str]:
+        names = source.streams()
+        return names if self.only is None else [n for n in names if n in self.only]
 
     def _build(self, source) -> None:
         self.clear()
@@ -46,7 +55,7 @@ class StreamPlots(pg.GraphicsLayoutWidget):
         self.curves.clear()
         self._limit_lines.clear()
         first = None
-        for row, name in enumerate(source.streams()):
+        for row, name in enumerate(self.shown(source)):
             p = self.addPlot(row=row, col=0)
             p.setLabel("left", name, units=source.units.get(name, ""))
             p.getAxis("left").setWidth(70)        # aligned plots
@@ -64,7 +73,7 @@ class StreamPlots(pg.GraphicsLayoutWidget):
             list(self.plots.values())[-1].setLabel("bottom", "run time", units="s")
 
     def refresh(self, source) -> None:
-        if list(self.plots) != source.streams():
+        if list(self.plots) != self.shown(source):
             self._build(source)
         drawn = 0
         for name, curve in self.curves.items():
@@ -348,3 +357,46 @@ class DecayPlot(QtWidgets.QWidget):
         taus = ", ".join(f"{tau:.4g}" for tau in self.taus.values())
         self.label.setText(f"release {cycle + 1}: {fit['form']}, tau_c = {fit['tau_c']:.4g} s "
                            f"(fits so far: {taus} s)")
+
+
+class XYPlot(QtWidgets.QWidget):
+    """Stream ``y`` against stream ``x``, ``x`` interpolated at ``y``'s sample times."""
+
+    def __init__(self, x: str, y: str, parent=None):
+        super().__init__(parent)
+        self.x, self.y = x, y
+        lay = QtWidgets.QVBoxLayout(self)
+        self.graph = pg.PlotWidget()
+        self.graph.showGrid(x=True, y=True, alpha=0.3)
+        self.curve = self.graph.plot(pen=pg.mkPen("#1f4e9c", width=1))
+        lay.addWidget(self.graph)
+        self.points_drawn = 0
+        self._labelled = False
+
+    def refresh(self, source) -> None:
+        ty, vy = source.series(self.y)
+        tx, vx = source.series(self.x)
+        if len(ty) < 2 or len(tx) < 2:
+            return
+        if not self._labelled:
+            self.graph.setLabel("bottom", self.x, units=source.units.get(self.x, ""))
+            self.graph.setLabel("left", self.y, units=source.units.get(self.y, ""))
+            self._labelled = True
+        pos = np.interp(ty, tx, vx)
+        step = max(1, len(ty) // 5000)
+        self.curve.setData(pos[::step], vy[::step])
+        self.points_drawn = len(ty[::step])
+
+
+#: the live plots a protocol's ``LivePlot.kind`` names
+PLOTS = {"xy": XYPlot, "force-position": PullOffPlot, "gain-phase": HarmonicPlot, "decay": DecayPlot}
+
+
+def live_plot(spec, settings: dict):
+    """The widget of the declared ``spec`` (a ``LivePlot``), its options from ``settings``."""
+    if spec.kind not in PLOTS:
+        raise ValueError(f"live plot kind {spec.kind!r}: one of {', '.join(PLOTS)}")
+    options = dict(spec.options(settings)) if spec.options is not None else {}
+    if spec.kind == "xy":
+        options.update(x=spec.x, y=spec.y)
+    return PLOTS[spec.kind](**options)

@@ -20,24 +20,10 @@ from .bench_panel import BenchPanel
 from .camera import CameraView
 from .events_view import EventTable
 from .form import SettingsForm
-from .plots import TRIP_KINDS, DecayPlot, HarmonicPlot, PullOffPlot, StreamPlots
+from .plots import TRIP_KINDS, StreamPlots, live_plot
 from .sources import FileSource, list_runs
 
 log = logging.getLogger("capillab")
-
-
-def _protocol_frequencies(settings: dict) -> list[float]:
-    from capillab.protocols.harmonic import parse_frequencies
-
-    try:
-        return parse_frequencies(settings.get("frequencies", "1:1000:7"))
-    except ConfigError:
-        return []
-
-
-# protocols whose frames show a liquid bridge: (image mode, measure against the dry reference?)
-# pull-off's top solid moves with the gap, so its dry reference's faces do not fit later frames
-BRIDGE_CAMERAS = {"pull-off": ("bridge", False), "harmonic": ("bridge", True)}
 
 
 class MainWindow(QtWidgets.QMainWindow):
@@ -52,7 +38,7 @@ class MainWindow(QtWidgets.QMainWindow):
     #: back up to the asked rate when it has room
     CPU_BUDGET = 0.35
 
-    def __init__(self, protocol: str = "pull-off", bench_file: str | None = None, sim: bool = False,
+    def __init__(self, protocol: str | None = None, bench_file: str | None = None, sim: bool = False,
                  overrides: dict | None = None, config_file: str | None = None, out_dir: str = "runs",
                  review: str | None = None, autostart: bool = False, quit_when_done: bool = False,
                  screenshot: str | None = None, refresh_hz: float = 30.0, speed: float | None = 1.0):
@@ -185,6 +171,7 @@ class MainWindow(QtWidgets.QMainWindow):
         if review:
             self._open_review(review)
         else:
+            protocol = protocol or next(iter(protocols.PROTOCOLS))
             self.protocol_cls = load_protocol(protocol)
             self.protocol_box.setCurrentText(protocol)
             self._choose_protocol(protocol, overrides or {})
@@ -207,25 +194,27 @@ class MainWindow(QtWidgets.QMainWindow):
         self.form.validity_changed.connect(lambda _ok: self._set_running(False))
         self.form_area.setWidget(self.form)
         defaults = {k: s.default for k, s in self.protocol_cls.SETTINGS.items()}
-        self._make_protocol_plot(name, defaults)
+        self._make_protocol_plot(defaults)
         if self.sim:
             self.bench_panel.show_simulated(self.protocol_cls.BENCH)
         self._set_running(False)
 
-    def _make_protocol_plot(self, name: str, settings: dict) -> None:
+    @property
+    def views(self):
+        """What the current protocol shows (its ``VIEWS``; a file of an unknown protocol: the
+        defaults)."""
+        from capillab.protocols import Views
+
+        return self.protocol_cls.VIEWS if self.protocol_cls is not None else Views()
+
+    def _make_protocol_plot(self, settings: dict) -> None:
         self.tabs.clear()
-        if name == "pull-off":
-            self.protocol_plot = PullOffPlot()
-            self.tabs.addTab(self.protocol_plot, "force vs position")
-        elif name == "harmonic":
-            self.protocol_plot = HarmonicPlot(_protocol_frequencies(settings))
-            self.tabs.addTab(self.protocol_plot, "gain and phase")
-        elif name == "lateral-dynamic":
-            self.protocol_plot = DecayPlot()
-            self.tabs.addTab(self.protocol_plot, "decay")
-        else:
-            self.protocol_plot = None
-        self.camera.set_mode(*BRIDGE_CAMERAS.get(name, (None, False)))
+        views = self.views
+        self.stream_plots.only = views.live_streams
+        self.protocol_plot = live_plot(views.live_plot, settings) if views.live_plot else None
+        if self.protocol_plot is not None:
+            self.tabs.addTab(self.protocol_plot, views.live_plot.title)
+        self.camera.set_mode(*views.camera)
         self.tabs.addTab(self.camera, "camera")
         self.tabs.addTab(self.results, "results")
         self.tabs.addTab(self.runs, "runs")
@@ -324,8 +313,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._events_seen = 0
         self._trip_shown = False
         self.stream_plots.tripped = ""
-        self._make_protocol_plot(self.protocol_cls.NAME, {k: s.default for k, s in
-                                                          self.protocol_cls.SETTINGS.items()})
+        self._make_protocol_plot({k: s.default for k, s in self.protocol_cls.SETTINGS.items()})
         self.progress.setValue(0)
         self.progress.setFormat("starting...")
         self.banner.setText("")
@@ -360,8 +348,10 @@ class MainWindow(QtWidgets.QMainWindow):
         self.bench_panel.show_bench(prep.bench, bool(prep.request.sim), "(simulated)" if prep.request.sim
                                     else prep.request.bench_file or "")
         self.bench_panel.show_limits(prep.interlocks.describe())
-        if isinstance(self.protocol_plot, HarmonicPlot):
-            self.protocol_plot.frequencies = _protocol_frequencies(prep.settings)
+        live = self.views.live_plot
+        if self.protocol_plot is not None and live.options is not None:
+            for key, value in live.options(prep.settings).items():
+                setattr(self.protocol_plot, key, value)
         self._say("connecting the instruments...")
 
     def _on_config_error(self, problems: list) -> None:
@@ -376,15 +366,18 @@ class MainWindow(QtWidgets.QMainWindow):
         self._say(f"running {self.protocol_cls.NAME} -> {ctx.recorder.path}")
 
     def _before_run(self, prep) -> None:
-        """Worker thread, before the bench opens: the pull-off model for the sample (about a
-        second of solver time that must not compete with the sampling loop later)."""
-        if prep.proto_cls.NAME == "pull-off" and prep.bench.sample.get("liquid"):
-            from capillab.analysis.pulloff import model_for_sample
-
-            self.model_ready.emit({k: float(v) for k, v in model_for_sample(prep.bench.sample).items()})
+        """Worker thread, before the bench opens: the live plot's model for the sample (the
+        pull-off model: about a second of solver time that must not compete with the sampling
+        loop later)."""
+        live = prep.proto_cls.VIEWS.live_plot
+        model = live.model(prep.bench.sample) if live is not None and live.model is not None else None
+        if model is not None:
+            self.model_ready.emit(model)
 
     def _set_model(self, model: dict) -> None:
-        if isinstance(self.protocol_plot, PullOffPlot):
+        """The model line of a live plot that declares one (``LivePlot.model``)."""
+        live = self.views.live_plot
+        if self.protocol_plot is not None and live.model is not None:
             self.protocol_plot.set_model(model)
 
     def _on_progress(self, p: dict) -> None:
@@ -453,9 +446,9 @@ class MainWindow(QtWidgets.QMainWindow):
         self.form_area.setWidget(QtWidgets.QLabel("review mode: settings of the run\n\n" + "\n".join(
             f"{k} = {v}" for k, v in (run.meta("settings", {}) or {}).items())))
         self.protocol_box.setCurrentText(run.protocol)
-        self._make_protocol_plot(run.protocol, run.meta("settings", {}) or {})
-        if isinstance(self.protocol_plot, PullOffPlot) and run.results:
-            self.protocol_plot.set_model(run.results)
+        self._make_protocol_plot(run.meta("settings", {}) or {})
+        if run.results:
+            self._set_model(run.results)
         self._review_bench(run)
         self.stream_plots.window_seconds = None
         self._review_status()
