@@ -5,21 +5,14 @@ from .output import print_json
 
 
 def cmd_check(args) -> int:
+    from .bench import check_bench
     from .check import check_connect
-    from .session import check_bench_file
+    from .session import open_bench
 
-    sim = None
-    if args.sim:
-        from capillab.simulators.bench import BENCHES, SimulatedBench
-
-        from .bench import check_bench
-
-        # a bench as 'run --sim' has it (in-process, its own clock); one instrument served alone
-        sim = SimulatedBench.start(args.sim, in_process=args.sim in BENCHES)
-        bench = check_bench(sim.config)
-    else:
-        bench = check_bench_file(args.bench)
+    # a bench as 'run --sim' has it (in-process, its own clock); one instrument served alone
+    raw, _text, sim = open_bench(sim=args.sim, bench_file=args.bench)
     try:
+        bench = check_bench(raw)
         if not args.connect:
             out = {"bench": args.bench or f"simulated {args.sim}", "valid": True,
                    "instruments": {n: {"driver": s.name, "capabilities": [c.__name__ for c in s.capabilities]}

@@ -80,6 +80,21 @@ def check_bench_file(path: str) -> BenchConfig:
     return check_bench(load_toml(path, "bench config"))
 
 
+def open_bench(sim: str | None = None, bench_file: str | None = None,
+               **sim_options) -> tuple[dict, str, object]:
+    """The bench a request names: (its config table, that table's TOML text, the simulated
+    bench serving it or None). ``sim``: the simulated bench or instrument of that name
+    (simulators/registry.py; ``sim_options`` as its ``open_bench``'s), else the bench file."""
+    if sim:
+        from capillab.simulators.registry import open_bench as open_simulated
+
+        bench = open_simulated(sim, **sim_options)
+        return bench.config, bench.toml, bench
+    from .settings import load_toml
+
+    return load_toml(bench_file, "bench config"), Path(bench_file).read_text(), None
+
+
 def prepare(request: RunRequest) -> Prepared:
     """Check the whole request; raise ConfigError listing every problem found."""
     from .interlocks import Interlocks
@@ -95,19 +110,12 @@ def prepare(request: RunRequest) -> Prepared:
     file_settings = load_toml(request.config_file, "protocol config") if request.config_file else {}
     file_settings = file_settings.get("settings", file_settings)
     resolve_settings(proto_cls.SETTINGS, file_settings, request.overrides, complete=False)
-    sim_bench = None
     if request.sim:
-        from capillab.simulators.bench import SimulatedBench
-
         log.info("starting the simulated %s bench", proto_cls.BENCH)
-        sim_bench = SimulatedBench.start(proto_cls.BENCH, faults=request.faults or None, seed=request.seed,
-                                         in_process=True, speed=request.speed)
-        raw, text = sim_bench.config, sim_bench.toml
+        raw, text, sim_bench = open_bench(proto_cls.BENCH, faults=request.faults or None,
+                                          seed=request.seed, in_process=True, speed=request.speed)
     else:
-        from .settings import load_toml as _load
-
-        raw = _load(request.bench_file, "bench config")
-        text = Path(request.bench_file).read_text()
+        raw, text, sim_bench = open_bench(bench_file=request.bench_file)
     if request.sample:
         raw = {**raw, "sample": {**(raw.get("sample") or {}), **request.sample}}
     try:

@@ -38,19 +38,20 @@ def _fault_table(args, single: bool) -> dict:
 
 
 def cmd_sim(args) -> int:
-    from capillab.simulators.bench import BENCHES, INSTRUMENTS, SimulatedBench
+    from capillab.simulators.registry import REGISTRY, open_bench
     from capillab.simulators.server import is_loopback, parse_listen
 
     if args.sim_command == "list":
-        for name, text in {**BENCHES, **INSTRUMENTS}.items():
-            print(f"{name:<18} {text}")
+        for name, spec in REGISTRY.items():
+            print(f"{name:<18} {spec.description}")
         return 0
     import signal
     import threading
 
-    if args.name not in BENCHES and args.name not in INSTRUMENTS:
+    if args.name not in REGISTRY:
         raise ConfigError(f"unknown bench or instrument {args.name!r} (see 'capillab sim list')")
-    if args.listen and args.name in BENCHES:
+    single = REGISTRY[args.name].single
+    if args.listen and not single:
         raise ConfigError("--listen serves one instrument; a bench picks its own ports")
     try:
         if args.listen:
@@ -58,8 +59,9 @@ def cmd_sim(args) -> int:
             if where != "pty" and not is_loopback(where[0]):
                 print(f"warning: {args.name} is served on {where[0]}, not a loopback address: anyone who "
                       "can reach this host can drive the simulated instrument", file=sys.stderr)
-        faults = _fault_table(args, single=args.name in INSTRUMENTS)
-        bench = SimulatedBench.start(args.name, listen=args.listen, faults=faults or None)
+        faults = _fault_table(args, single=single)
+        # served on ptys and TCP on the wall clock, a bench as much as an instrument
+        bench = open_bench(args.name, listen=args.listen, faults=faults or None, in_process=False)
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
     except OSError as exc:

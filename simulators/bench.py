@@ -184,28 +184,16 @@ class SimulatedBench(BenchFaults):
 
     @classmethod
     def _build(cls, name, listen, world_config, host, seed=None) -> "SimulatedBench":
-        parts = Parts(seed)
-        if name == "harmonic":
-            return cls._harmonic(host, parts)
-        if name == "camera":
-            return cls._camera(parts)
-        if name == "acoustic":
-            return cls._acoustic(parts, host)
-        if name in ("lateral", "lateral-dry"):
-            return cls._lateral(host, parts, dry=name == "lateral-dry")
-        if name == "afm":
-            return cls._afm(host, parts, world_config)
-        if name == "force-sensor":
-            return cls._force_sensor(parts)
-        if name == "capillary-rise":
-            return cls._capillary_rise(host, parts, world_config)
-        if name in ("shock", "shock-flexure"):
-            return cls._shock(host, parts, name, world_config)
-        if name in ("contact-angle-hysteresis", "gripper-feeding"):
-            return cls._gripper(name, host, parts)
-        if name == "mettler-balance":
-            from .balance_bench import single
-            return single(cls, listen, host, parts)
+        """The bench or instrument ``name`` by its builder in simulators/registry.py."""
+        from .registry import REGISTRY, BenchRequest
+
+        spec = REGISTRY[name]
+        return spec.build(cls, BenchRequest(name, listen, world_config, host, Parts(seed)))
+
+    @classmethod
+    def _pull_off_world(cls, world_config, parts) -> PullOffWorld:
+        """The pull-off world with its beam and stages drawn from ``parts``: the world of the
+        pull-off and stream benches and of the single instruments."""
         wc = dict(world_config or {})
         nominal_beam = wc.pop("nominal_beam_stiffness", PullOffWorldConfig.beam_stiffness)
         wc.setdefault("beam_stiffness", parts.draw("beam_stiffness", nominal_beam))
@@ -216,13 +204,7 @@ class SimulatedBench(BenchFaults):
         _stage_imperfections(parts, world.stage, "stage", screw=True)
         _stage_imperfections(parts, world.fine, "fine_stage", screw=False)
         world.truth.update(parts.truth())
-        if name == "pull-off":
-            return cls._pull_off(world, host, parts)
-        if name == "stream":
-            return cls._stream(world, host)
-        if name in INSTRUMENTS:
-            return cls._single(world, name, listen, host)
-        raise KeyError(name)
+        return world
 
     @classmethod
     def _pull_off(cls, world, host, parts):

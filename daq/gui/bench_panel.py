@@ -87,17 +87,12 @@ class BenchPanel(QtWidgets.QWidget):
             from capillab.daq.errors import ConfigError
 
             try:
-                sim = None
-                if sim_bench:
-                    from capillab.daq.bench import check_bench
-                    from capillab.simulators.bench import SimulatedBench
+                from capillab.daq.bench import check_bench
+                from capillab.daq.session import open_bench
 
-                    sim = SimulatedBench.start(sim_bench, in_process=True)
-                    bench = check_bench(sim.config)
-                else:
-                    from capillab.daq.session import check_bench_file
-
-                    bench = check_bench_file(bench_file)
+                raw, _text, sim = open_bench(sim=sim_bench, bench_file=bench_file,
+                                             in_process=True if sim_bench else None)
+                bench = check_bench(raw)
                 try:
                     report = check_connect(bench, in_process=sim.in_process if sim else None)
                 finally:
