@@ -365,7 +365,7 @@ class SimulatedBench(BenchFaults):
         return cls(world, [stage], config, {"daq": ai})
 
     @classmethod
-    def _acoustic(cls, parts, host="127.0.0.1"):
+    def _acoustic(cls, parts, host: str | None = "127.0.0.1"):
         from .acoustic_world import AcousticWorld, AcousticWorldConfig, SphereCamera
         from .daq_sim import SimulatedVoltageInput
         from .kinematics import Axis

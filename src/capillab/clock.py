@@ -228,7 +228,7 @@ def simulated() -> bool:
 def paced(speed: float = 1.0):
     """Real-time pacing for the block on a simulated clock; nothing on the wall clock."""
     clock = current()
-    if clock.simulated:
+    if isinstance(clock, SimulatedClock):
         with clock.paced(speed):
             yield
     else:

@@ -23,6 +23,7 @@ import difflib
 import math
 import numbers
 import re
+from collections.abc import Mapping
 from functools import lru_cache
 from typing import Annotated, Any, get_args
 
@@ -199,7 +200,7 @@ def check_range(x: float, unit: str = "", gt=None, ge=None, lt=None, le=None) ->
     return None
 
 
-def did_you_mean(key: str, known) -> str:
+def did_you_mean(key: object, known) -> str:
     """`` (did you mean 'x'?)`` for the closest known key, or an empty string."""
     match = difflib.get_close_matches(str(key), [str(k) for k in known], n=1, cutoff=0.6)
     return f" (did you mean {match[0]!r}?)" if match else ""
@@ -253,12 +254,13 @@ def Int(gt=None, ge=None, lt=None, le=None):  # noqa: N802
 
 
 def _unknown_key_error(key, known, value):
-    return InitErrorDetails(type=PydanticCustomError("unknown_key", "unknown key"
-                                                     + did_you_mean(key, known)),
+    # the template a literal and the suggestion its context: pydantic formats one into the other
+    return InitErrorDetails(type=PydanticCustomError("unknown_key", "unknown key{hint}",
+                                                     {"hint": did_you_mean(key, known)}),
                             loc=(key,), input=value)
 
 
-def _rebuild(error: dict):
+def _rebuild(error: Mapping[str, Any]):
     """An error dict of a caught ValidationError, as line-error details to raise again."""
     if error["type"] in get_args(ErrorType):
         return InitErrorDetails(type=error["type"], loc=error["loc"], input=error["input"],
