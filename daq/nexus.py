@@ -22,7 +22,7 @@ NeXus terms and links to the raw data:
   ``sequence_index`` N + 1 (NXprocess counts from 1) and, in ``notes`` (NXnote, JSON as
   NX_BINARY), its parameters and code identity;
 - ``/entry/main`` (NXdata, the ``@default``): the protocol's headline relation as the protocol
-  declares it (``Protocol.NEXUS_PLOT``: signal and axis, results keys or ``streams:<name>``),
+  declares it (``Protocol.VIEWS.nexus_plot``: signal and axis, results keys or ``streams:<name>``),
   with ``<signal>_errors`` from ``<signal>_std``; the first stream against time when the
   protocol declares none or its results lack the keys.
 
@@ -79,7 +79,7 @@ def _plot_spec(protocol: str):
     try:
         from capillab import protocols
 
-        return protocols.load(protocol).NEXUS_PLOT
+        return protocols.load(protocol).VIEWS.nexus_plot
     except (KeyError, ImportError):
         return None
 

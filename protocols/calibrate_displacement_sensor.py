@@ -22,13 +22,13 @@ import math
 
 import numpy as np
 
-from capillab.analysis import lateral_fit
+from capillab.analysis import figures, lateral_fit
 from capillab.daq.errors import ConfigError
 from capillab.daq.settings import Setting
 from capillab.daq.units import parse_range
 from capillab.drivers.interfaces import BufferedInput, ChannelDisplacementSensor, Positioner
 
-from .base import Protocol
+from .base import Protocol, Views
 from .calibrations import _event_number, _sensor_identity, write_calibration
 from .lateral import record
 from .motion import prepare_stage, wait_on_target
@@ -39,6 +39,7 @@ ENCODER_RESOLUTION = 0.2e-6
 
 class CalibrateDisplacementSensor(Protocol):
     NAME = "calibrate-displacement-sensor"
+    VIEWS = Views(figures=figures.calibrate_displacement_sensor_figures)
     BENCH = "lateral-dry"
     STREAMS = {"reading": "m"}
     ROLES = {"stage": (Positioner,), "daq": (BufferedInput,), "shift": (ChannelDisplacementSensor,)}

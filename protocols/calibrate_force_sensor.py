@@ -30,13 +30,13 @@ from __future__ import annotations
 import numpy as np
 
 from capillab import clock
-from capillab.analysis import lateral_fit, sensor_dynamics
+from capillab.analysis import figures, lateral_fit, sensor_dynamics
 from capillab.daq.errors import ConfigError, RunFailed
 from capillab.daq.settings import Setting
 from capillab.drivers.interfaces import BufferedInput, ChannelForceSensor, Tareable
 
 from .acquire import blocks, guarded_force
-from .base import Protocol
+from .base import Protocol, Views
 from .calibrations import _event_number, write_calibration
 
 G = 9.81
@@ -59,6 +59,7 @@ def mass_tolerance(mass: float) -> float:
 
 class CalibrateForceSensor(Protocol):
     NAME = "calibrate-force-sensor"
+    VIEWS = Views(figures=figures.calibrate_force_sensor_figures)
     BENCH = "force-sensor"
     STREAMS = {"force": "N", "load": "N"}
     ROLES = {"daq": (BufferedInput,), "force": (ChannelForceSensor,)}

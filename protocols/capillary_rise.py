@@ -16,19 +16,20 @@ from __future__ import annotations
 import math
 
 from capillab import clock
-from capillab.analysis import rise_fit
+from capillab.analysis import figures, rise_fit
 from capillab.analysis.events import EventKind
 from capillab.analysis.image import tube
 from capillab.daq.errors import ConfigError, RunFailed
 from capillab.daq.settings import Setting
 from capillab.drivers.interfaces import Camera, Positioner
 
-from .base import Protocol, camera_frame_size
+from .base import Protocol, Views, camera_frame_size
 from .motion import approach_until, prepare_stage, wait_on_target
 
 
 class CapillaryRise(Protocol):
     NAME = "capillary-rise"
+    VIEWS = Views(figures=figures.capillary_rise_figures)
     BENCH = "capillary-rise"
     SETTINGS = {
         "approach_start": Setting(None, "m", help="stage position with the tube end above the bath"),
