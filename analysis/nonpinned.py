@@ -22,10 +22,28 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import ode
-from scipy.optimize import brentq, root
 
 from .errors import ModelError, NoSolution, SolverFailed
+
+
+# scipy is imported on the first solve, not with the module: the protocols import their
+# analysis, and a command that only checks its input should not pay scipy's import (~1 s)
+def ode(*args, **kwargs):
+    from scipy.integrate import ode as scipy_ode
+
+    return scipy_ode(*args, **kwargs)
+
+
+def brentq(*args, **kwargs):
+    from scipy.optimize import brentq as scipy_brentq
+
+    return scipy_brentq(*args, **kwargs)
+
+
+def root(*args, **kwargs):
+    from scipy.optimize import root as scipy_root
+
+    return scipy_root(*args, **kwargs)
 
 
 class Sphere:

@@ -4,6 +4,7 @@ time, hardly changes with the machine's load, so this says what a 2-core CI mach
 even when measured on a busy one.
 
     python benchmarks/suite_cpu.py                  # the whole suite, serially
+    python benchmarks/suite_cpu.py -n 2             # as the README's command runs it
     python benchmarks/suite_cpu.py tests/test_cli.py --top 10
 
 Prints the files by CPU, the total, and the wall time two perfectly balanced workers would need
@@ -51,23 +52,24 @@ def pytest_runtest_protocol(item, nextitem):
 
 
 def pytest_sessionfinish(session, exitstatus):
-    if _OUT:
-        Path(_OUT).write_text(json.dumps(_rows))
+    if _OUT and _rows:             # one file per process: xdist's workers each write their own
+        Path(f"{_OUT}.{os.getpid()}").write_text(json.dumps(_rows))
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("paths", nargs="*", default=["tests"])
     ap.add_argument("--top", type=int, default=25, help="files to list (default 25)")
+    ap.add_argument("-n", dest="workers", default="0", help="xdist workers (default 0: serially)")
     args = ap.parse_args()
     out = Path(tempfile.mkdtemp()) / "cpu.json"
     env = dict(os.environ, CAPILLAB_SUITE_CPU_OUT=str(out),
                PYTHONPATH=os.pathsep.join([str(ROOT / "benchmarks"), os.environ.get("PYTHONPATH", "")]))
     t0 = time.monotonic()
-    subprocess.run([sys.executable, "-m", "pytest", "-q", "-n", "0", "-p", "suite_cpu",
+    subprocess.run([sys.executable, "-m", "pytest", "-q", "-n", args.workers, "-p", "suite_cpu",
                     "-p", "no:cacheprovider", *args.paths], cwd=ROOT, env=env)
     wall = time.monotonic() - t0
-    rows = json.loads(out.read_text()) if out.exists() else []
+    rows = [row for part in out.parent.glob(out.name + ".*") for row in json.loads(part.read_text())]
     if not rows:
         print("suite_cpu: no test ran", file=sys.stderr)
         return 1
@@ -82,7 +84,8 @@ def main() -> int:
     for name, (cpu, w, n) in sorted(by_file.items(), key=lambda kv: -kv[1][0])[:args.top]:
         print(f"{name:58s} {n:5d} {cpu:8.1f} {w:8.1f}")
     print(f"{len(rows)} tests in {len(by_file)} files: {total:.0f} s of CPU "
-          f"({total / 60:.1f} min; two balanced workers: {total / 120:.1f} min), {wall:.0f} s wall serially")
+          f"({total / 60:.1f} min; two balanced workers: {total / 120:.1f} min), {wall:.0f} s wall "
+          f"with {args.workers} workers")
     return 0
 
 
