@@ -128,23 +128,55 @@ def force_sensor_dynamics(run: Run, calibration_file: str | None = None) -> dict
             "damping_ratio_std": float(sensor.get("damping_ratio_std", 0.0) or 0.0), "source": source}
 
 
-def _add_calibration_stds(result: dict, freqs, raw, H_std, dyn: dict, gain: float) -> None:
-    """The force sensor's calibration uncertainties carried into k, b and m (in quadrature with
-    the fit's): the sensitivity's as a relative gain, the resonance's and damping ratio's by
-    re-fitting with each moved by its std (finite differences)."""
-    rel_gain = dyn.get("sensitivity_std", 0.0) / dyn["sensitivity"] if dyn.get("sensitivity") else 0.0
-    extra = {k: (rel_gain * result[k]) ** 2 for k in ("stiffness", "damping", "mass")}
+def _sensor_stds(run: Run, dyn: dict) -> dict:
+    """(std, source) of the force sensor's sensitivity, resonance and damping ratio: the analysis'
+    calibration file's, else the run's driver's (its bench file, calibration file or the
+    driver's assumed tolerances, identity()["std_sources"])."""
+    sensor = (run.meta("instruments", {}) or {}).get("force", {}) or {}
+    sources = sensor.get("std_sources") or {}
+    out = {}
+    for key in ("sensitivity", "resonance", "damping_ratio"):
+        if key in dyn and f"{key}_std" in dyn and dyn["source"] not in ("nominal", "certificate"):
+            if key != "sensitivity" or "sensitivity" in dyn:
+                out[key] = (float(dyn[f"{key}_std"]), f"calibration file {dyn['source']}")
+                continue
+        std = sensor.get(f"{key}_std")
+        out[key] = (float(std or 0.0), str(sources.get(key) or ("driver (no std recorded)" if std is None
+                                                                 else "bench file")))
+    return out
+
+
+def _kbm_budgets(result: dict, freqs, raw, H_std, dyn: dict, stds: dict) -> None:
+    """The budgets of k, b and m (GUM, JCGM 100:2008 5.1.2): the fit's (type A) and the force
+    sensor's figures (type B): its sensitivity as a relative gain (each of k, b, m is
+    proportional to 1 / sensitivity), its resonance and damping ratio by re-fitting with each
+    moved by its std (finite-difference sensitivity coefficients). Sets ``<k>_std`` and
+    ``<k>_budget``."""
+    from .budget import combine, component, relative
+
+    keys = ("stiffness", "damping", "mass")
+    comps = {k: [component("fit (weighted least squares on H = F/x, reduced chi2 >= 1)", "A", result[k],
+                           result[f"{k}_std"], 1.0, "scatter")] for k in keys}
+    s_std, s_source = stds["sensitivity"]
+    s_value = float(dyn.get("sensitivity") or result.get("force_sensor_sensitivity") or 0.0)
+    if s_value > 0:
+        for k in keys:
+            comps[k].append(relative("force sensor sensitivity", "B", s_std / s_value, result[k], s_source,
+                                     value=s_value, power=-1.0))
     resonance, zeta = dyn["resonance"], dyn["damping_ratio"]
     if resonance:
-        for name, d in (("resonance", dyn["resonance_std"]), ("damping_ratio", dyn["damping_ratio_std"])):
+        for name in ("resonance", "damping_ratio"):
+            d, source = stds[name]
             if not d > 0:
                 continue
             res_, z_ = (float(resonance) + d, zeta) if name == "resonance" else (float(resonance), zeta + d)
             moved = fit_kbm(freqs, [h / sensor_response(f, res_, z_) for f, h in zip(freqs, raw)], H_std)
-            for k in extra:
-                extra[k] += (moved[k] - result[k]) ** 2
-    for k, v in extra.items():
-        result[f"{k}_std"] = math.hypot(result[f"{k}_std"], math.sqrt(v))
+            value = float(resonance) if name == "resonance" else zeta
+            for k in keys:
+                comps[k].append(component(f"force sensor {name.replace('_', ' ')}", "B", value, d,
+                                          (moved[k] - result[k]) / d, source))
+    for k in keys:
+        result[f"{k}_std"], result[f"{k}_budget"] = combine(comps[k])
 
 
 def analyze_run(run: Run, force_sensor_calibration: str | None = None) -> dict:
@@ -186,7 +218,8 @@ def analyze_run(run: Run, force_sensor_calibration: str | None = None) -> dict:
     if len(freqs) < 3:
         raise ValueError(f"{run.path}: fewer than three frequencies to fit k, b and m")
     result = fit_kbm(freqs, H, H_std)
-    _add_calibration_stds(result, freqs, raw, H_std, dyn, gain)
+    result["force_sensor_sensitivity"] = float(dyn.get("sensitivity") or s_run)
+    _kbm_budgets(result, freqs, raw, H_std, dyn, _sensor_stds(run, dyn))
     result.update({"frequencies": freqs, "gain": gains, "phase": phases, "gain_std": H_std,
                    "regimes": [axial_dynamics.regime(fr, result["stiffness"], result["damping"],
                                                      result["mass"]) for fr in freqs]})
@@ -214,7 +247,7 @@ def analyze_run(run: Run, force_sensor_calibration: str | None = None) -> dict:
                        "force_sensor_resonance": "Hz", "force_sensor_resonance_std": "Hz"}
     for k in ("stiffness", "damping", "mass"):
         result["units"][k + "_std"] = result["units"][k]
-    result["units"].update({"reduced_chi2": "1", "force_sensor_gain": "1",
+    result["units"].update({"reduced_chi2": "1", "force_sensor_gain": "1", "force_sensor_sensitivity": "V/N",
                             "force_sensor_damping_ratio": "1", "force_sensor_damping_ratio_std": "1",
                             "image_frames": "1", "image_valid_frames": "1"})
     image_units = result.get("image_units") if isinstance(result.get("image_units"), dict) else {}

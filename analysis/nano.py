@@ -312,6 +312,68 @@ def cycle_jump(t, signal, t_retract, t_end) -> dict | None:
     return {"jump": free - before, "jump_std": math.hypot(spread, noise), "time": float(tt[j]), "before": before}
 
 
+def compliant_contact(sens: dict, sample: dict, thermal, temperature, settings, k, k_std):
+    """The lever's sensitivity from the constant-compliance slope on a compliant sample: the
+    tip pressed on a contact of stiffness k_c moves the lever by k_c / (k + k_c) of the stage's
+    travel (springs in series), so S = slope (1 + k / k_c). With a thermal-noise stiffness,
+    which itself scales as S^2, the two are solved together (a fixed point: k / k_c is small).
+    The contact stiffness comes from the ``[sample]`` table (``contact_stiffness``, its
+    ``contact_stiffness_std``); without it the slope is taken as S and the result says so.
+    Returns (S, S_std, k, k_std, what was done)."""
+    slope, slope_std = sens["sensitivity"], sens["sensitivity_std"]
+    kc = sample.get("contact_stiffness")
+    if not kc:
+        return slope, slope_std, k, k_std, ("none: no [sample] contact_stiffness, the slope is taken as the "
+                                            "sensitivity (a compliant contact makes it k_c/(k + k_c) of it)")
+    kc, kc_std = float(kc), float(sample.get("contact_stiffness_std") or 0.0)
+    mode = float(settings.get("mode_factor", LEVER_MODE_FACTOR))
+    S = slope
+    for _ in range(20):
+        if thermal is not None:
+            k, _ = thermal_stiffness(thermal["variance"], thermal["variance_std"], S, 0.0, temperature, mode)
+        S_new = slope * (1.0 + k / kc)
+        if abs(S_new - S) <= 1e-12 * S:
+            break
+        S = S_new
+    S = S_new
+    S_std = math.hypot(slope_std * (1.0 + k / kc), slope * k / kc * kc_std / kc)
+    if thermal is not None:
+        k, k_std = thermal_stiffness(thermal["variance"], thermal["variance_std"], S, S_std, temperature, mode)
+    return S, S_std, k, k_std, (f"slope x (1 + k/k_c) = x {1.0 + k / kc:.6f} for the contact's k_c = {kc:g} "
+                                f"+- {kc_std:g} N/m ([sample] contact_stiffness)")
+
+
+def _scale_inputs(k, k_std, k_source, S, S_std, S_source, thermal) -> list[tuple]:
+    """The inputs that scale every pull-off force F = k J / S, as (name, value, std, power, source):
+    with a thermal-noise stiffness k = chi k_B T S^2 / <V^2> (Hutter & Bechhoefer 1993), so
+    F = chi k_B T S J / <V^2>: the sensitivity enters once (power +1, the two S kept correlated)
+    and the thermal variance as power -1; with a nominal stiffness, k (power +1) and S (power -1)."""
+    if thermal is not None:
+        return [("thermal noise variance <V^2>", thermal["variance"], thermal["variance_std"], -1.0, "thermal fit"),
+                ("deflection sensitivity S (via k and J / S)", S, S_std, 1.0, S_source)]
+    return [("cantilever stiffness k", k, k_std, 1.0, k_source),
+            ("deflection sensitivity S", S, S_std, -1.0, S_source)]
+
+
+def step_budget(rows: list[dict], k: float, S: float, scale: list[tuple]) -> tuple[float, list[dict]]:
+    """One humidity step's pull-off force (the mean over its cycles) with its budget (GUM,
+    JCGM 100:2008): the jumps' type A uncertainty (the scatter of the mean, s / sqrt(n), never
+    below what the cycles' own jump stds give: s from one or two cycles says little) and the
+    scale inputs (type B) with sensitivities power x F / input."""
+    from .budget import combine, component, relative
+
+    f = np.array([r["pull_off_force"] for r in rows])
+    mean, n = float(f.mean()), len(f)
+    own = math.sqrt(sum((k * r["deflection_jump_std"]) ** 2 for r in rows)) / n
+    scatter = float(f.std(ddof=1)) / math.sqrt(n) if n > 1 else 0.0
+    comps = [component(f"lever jumps ({n} cycle{'s' if n > 1 else ''}: scatter of the mean, not below "
+                       "the jumps' own stds)", "A", mean, max(scatter, own), 1.0, "scatter")]
+    for name, value, std, power, source in scale:
+        if value and math.isfinite(value) and math.isfinite(std):
+            comps.append(relative(name, "B", std / value, mean, source, value=value, power=power))
+    return combine(comps)
+
+
 def analyze_run(run) -> dict:
     s, ev = run.streams, run.events
     for name in ("lever_signal", "stage_position"):
@@ -348,6 +410,9 @@ def analyze_run(run) -> dict:
     else:
         k, k_std = nominal.get("stiffness-nominal", math.nan), nominal.get("stiffness-nominal-std", 0.0)
         k_source = "nominal"
+    correction = "none (the sensitivity is nominal)"
+    if sens is not None:
+        S, S_std, k, k_std, correction = compliant_contact(sens, sample, thermal, temperature, settings, k, k_std)
     # cycles, grouped by humidity step
     t_sig, v_sig = s["lever_signal"].time, s["lever_signal"].value
     steps = sorted((e.time, e.cycle, float(e.value)) for e in ev if e.kind == "humidity-stable")
@@ -374,19 +439,23 @@ def analyze_run(run) -> dict:
         rows.append({"cycle": c, "step": step[1], "humidity": rh, "deflection_jump": jump["jump"] / S,
                      "deflection_jump_std": jump["jump_std"] / S, "pull_off_force": k * jump["jump"] / S})
     step_ids = sorted({r["step"] for r in rows})
-    humidity, force, force_std, counts = [], [], [], []
+    humidity, force, force_std, counts, budgets = [], [], [], [], []
+    scale = _scale_inputs(k, k_std, k_source, S, S_std, S_source, thermal)
     for sid in step_ids:
         rr = [r for r in rows if r["step"] == sid]
         f = np.array([r["pull_off_force"] for r in rr])
         humidity.append(float(np.mean([r["humidity"] for r in rr])))
         force.append(float(f.mean()))
-        force_std.append(float(f.std(ddof=1)) if len(f) > 1 else 0.0)
+        std, budget = step_budget(rr, k, S, scale)
+        force_std.append(std)
+        budgets.append(budget)
         counts.append(len(f))
     result = {"status": run.status, "humidity": humidity, "pull_off_force": force,
-              "pull_off_force_std": force_std, "cycles_per_step": counts,
+              "pull_off_force_std": force_std, "pull_off_force_budget": budgets, "cycles_per_step": counts,
               "cycles": rows, "cantilever_stiffness": k, "cantilever_stiffness_std": k_std,
               "stiffness_source": k_source, "deflection_sensitivity": S,
               "deflection_sensitivity_std": S_std, "sensitivity_source": S_source,
+              "sensitivity_correction": correction,
               "temperature": temperature}
     if thermal is not None:
         result.update({"thermal_resonance": thermal["resonance"], "thermal_quality": thermal["quality"]})

@@ -29,6 +29,9 @@ class SampleModel(StrictModel):
     gripper_semi_axis_radial: Q("m", gt=0) | None = None
     gripper_semi_axis_axial: Q("m", gt=0) | None = None
     contact_separation: Q("m", ge=0) | None = None          # surfaces' distance in contact (nano.py)
+    # the tip-sample contact's stiffness: corrects the constant-compliance slope (nano.py)
+    contact_stiffness: Q("N/m", gt=0) | None = None
+    contact_stiffness_std: Q("N/m", ge=0) | None = None
     liquid: str | None = None                               # a name of analysis.liquids ("" none)
     volume: Q("m^3", gt=0) | None = None
     surface_tension: Q("N/m", gt=0) | None = None           # overrides the liquid's

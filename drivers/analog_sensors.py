@@ -27,6 +27,17 @@ ASSUMPTIONS = {
                   "datasheet figures (0.4 uN at 30 Hz, 2 uN at 1 kHz), not confirmed"),
 }
 
+#: the relative standard uncertainties of the probe's figures when neither the bench file
+#: (``sensitivity_std``, ``resonance_std``, ``damping_ratio_std``) nor a calibration file gives
+#: them: what an uncertainty budget takes for a certificate's or a nominal figure (none of them
+#: found in public material, so listed in identity()["std_sources"] as assumed)
+TOLERANCES = {
+    "sensitivity": (0.015, "certificate's sensitivity, 1.5 % (assumed; calibrate-force-sensor measures it)"),
+    "resonance": (0.03, "nominal resonance, 3 % (assumed; calibrate-force-sensor measures it)"),
+    "damping_ratio": (0.20, "nominal damping ratio of the sensing element, 20 % (assumed; "
+                            "calibrate-force-sensor measures it)"),
+}
+
 
 class FemtoToolsFTS270:
     """FT-S270 on a VoltageInput channel: force = sign * (V - zero) / sensitivity.
@@ -42,8 +53,9 @@ class FemtoToolsFTS270:
                  sign: float = 1.0, name: str = "ft-s270", warn_fraction: float = 0.8,
                  trip_fraction: float = 0.95, certificate: str = "", force_range: float | None = None,
                  resonance: float | None = None, damping_ratio: float | None = None,
-                 noise_rms: dict | None = None, resonance_std: float = 0.0, damping_ratio_std: float = 0.0,
-                 calibration: str = ""):
+                 noise_rms: dict | None = None, resonance_std: float | None = None,
+                 damping_ratio_std: float | None = None, calibration: str = "",
+                 sensitivity_std: float | None = None):
         if sensitivity is None:
             raise ValueError(f"{name}: the sensitivity (V/N) comes from the probe's calibration certificate; "
                              "none was given")
@@ -77,7 +89,16 @@ class FemtoToolsFTS270:
         self.resonance = float(values["resonance"])
         self.damping_ratio = float(values["damping_ratio"])
         self.noise_rms = dict(values["noise_rms"])
-        self.resonance_std, self.damping_ratio_std = float(resonance_std), float(damping_ratio_std)
+        self.std_sources: dict[str, str] = {}
+        given_std = {"sensitivity": sensitivity_std, "resonance": resonance_std, "damping_ratio": damping_ratio_std}
+        for key, std in given_std.items():
+            if std is None:
+                rel, why = TOLERANCES[key]
+                std = rel * (self.sensitivity if key == "sensitivity" else values[key])
+                self.std_sources[key] = f"assumed: {why}"
+            else:
+                self.std_sources[key] = "bench file"
+            setattr(self, f"{key}_std", float(std))
         #: where the dynamics come from: "calibration file PATH", "certificate" or "nominal"
         self.calibration = calibration or ("nominal" if {"resonance", "damping_ratio"} & set(self.assumed)
                                            else "certificate")
@@ -130,9 +151,10 @@ class FemtoToolsFTS270:
                 "range": self.force_range, "sensitivity": self.sensitivity, "zero": self.zero,
                 "noise_rms": self.noise_rms, "resonance": self.resonance, "damping_ratio": self.damping_ratio,
                 "resonance_std": self.resonance_std, "damping_ratio_std": self.damping_ratio_std,
+                "sensitivity_std": self.sensitivity_std, "std_sources": dict(self.std_sources),
                 "calibration": self.calibration,
                 "units": {"range": "N", "sensitivity": "V/N", "zero": "V", "resonance": "Hz",
-                          "resonance_std": "Hz", "noise_rms": "N rms"},
+                          "resonance_std": "Hz", "sensitivity_std": "V/N", "noise_rms": "N rms"},
                 "assumed": list(self.assumed), "input": self.ai.identity()}
 
 
@@ -192,6 +214,10 @@ def _specs():
         force_range: Q("N", gt=0) | None = None
         resonance: Q("Hz", gt=0) | None = None
         damping_ratio: Q("", gt=0, lt=1) | None = None
+        #: the standard uncertainties of the certificate's figures (TOLERANCES when absent)
+        sensitivity_std: Q("V/N", ge=0) | None = None
+        resonance_std: Q("Hz", ge=0) | None = None
+        damping_ratio_std: Q("", ge=0) | None = None
         #: a calibrate-force-sensor result: its [force_sensor] resonance and damping_ratio
         #: (with their _std) replace the certificate's or the nominal ones, and its sensitivity
         #: (from the static loads, when there) replaces ``sensitivity``
@@ -210,7 +236,9 @@ def _specs():
         calibration_file: str | None = None
 
     def build_fts(c, name, deps, env):
-        resonance, zeta, stds, calibration = c.resonance, c.damping_ratio, {}, ""
+        resonance, zeta, calibration, from_file = c.resonance, c.damping_ratio, "", []
+        stds = {"sensitivity_std": c.sensitivity_std, "resonance_std": c.resonance_std,
+                "damping_ratio_std": c.damping_ratio_std}
         sensitivity = c.sensitivity
         if c.calibration_file:
             table = env["load_calibration"](c.calibration_file).get("force_sensor", {})
@@ -218,15 +246,20 @@ def _specs():
                 raise ValueError(f"calibration file {c.calibration_file}: no [force_sensor] resonance and "
                                  "damping_ratio")
             resonance, zeta = float(table["resonance"]), float(table["damping_ratio"])
-            stds = {"resonance_std": float(table.get("resonance_std", 0.0)),
-                    "damping_ratio_std": float(table.get("damping_ratio_std", 0.0))}
+            stds.update({"resonance_std": float(table.get("resonance_std", 0.0)),
+                         "damping_ratio_std": float(table.get("damping_ratio_std", 0.0))})
             calibration = f"calibration file {c.calibration_file}"
+            from_file = ["resonance", "damping_ratio"]
             if "sensitivity" in table:          # the static loads' sensitivity replaces the certificate's
                 sensitivity = float(table["sensitivity"])
-        return FemtoToolsFTS270(deps["input"], channel=c.channel, sensitivity=sensitivity, zero=c.zero,
-                                sign=c.sign, name=name, certificate=c.certificate,
-                                force_range=c.force_range, resonance=resonance,
-                                damping_ratio=zeta, calibration=calibration, **stds)
+                stds["sensitivity_std"] = float(table.get("sensitivity_std", 0.0))
+                from_file.append("sensitivity")
+        ft = FemtoToolsFTS270(deps["input"], channel=c.channel, sensitivity=sensitivity, zero=c.zero,
+                              sign=c.sign, name=name, certificate=c.certificate,
+                              force_range=c.force_range, resonance=resonance,
+                              damping_ratio=zeta, calibration=calibration, **stds)
+        ft.std_sources.update({key: calibration for key in from_file})
+        return ft
 
     def build_disp(model):
         def build(c, name, deps, env):

@@ -37,10 +37,12 @@ def test_pull_off_against_humidity_matches_the_world(mfc_run):
     k_true, k_std = truth["stiffness"], a["cantilever_stiffness_std"]
     assert abs(a["cantilever_stiffness"] - k_true) < 3 * k_std and k_std / k_true < 0.1
     assert a["cantilever_stiffness"] != pytest.approx(truth["stiffness_nominal"], rel=0.01)
-    # the constant-compliance slope is the true sensitivity times k_c / (k + k_c)
-    # (within 3 of its reported std, and 0.5 %: the contact's onset is not quite linear)
-    s_err = abs(a["deflection_sensitivity"] - truth["contact_slope"])
-    assert s_err < 3 * a["deflection_sensitivity_std"] + 5e-3 * truth["contact_slope"]
+    # the constant-compliance slope is the true sensitivity times k_c / (k + k_c): the analysis
+    # undoes it with the sample's contact stiffness (within 3 of its reported std, and 0.5 %: the
+    # contact's onset is not quite linear)
+    assert a["sensitivity_correction"].startswith("slope x (1 + k/k_c)")
+    s_err = abs(a["deflection_sensitivity"] - truth["sensitivity"])
+    assert s_err < 3 * a["deflection_sensitivity_std"] + 5e-3 * truth["sensitivity"]
     # humidity steps near their targets, kept apart
     assert len(a["humidity"]) == 3 and a["cycles_per_step"] == [2, 2, 2]
     assert np.allclose(a["humidity"], [0.50, 0.67, 0.85], atol=0.02)
