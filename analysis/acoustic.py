@@ -185,6 +185,50 @@ def track_sphere(image, pixel_size: float) -> tuple[float, float]:
 
 # --- run -----------------------------------------------------------------------------------
 
+def pressure_budget(run, pressure) -> dict:
+    """The pressure amplitude (the mean of the microphone's readings) and its budget (GUM,
+    JCGM 100:2008): the readings' scatter of the mean (type A) and the chart sensitivity's
+    relative std (type B; p = V / (sensitivity x gain), the run's microphone identity: its
+    bench file's ``sensitivity_std`` or the driver's assumed chart uncertainty)."""
+    from .budget import combine, component, relative, role_identity
+
+    p = np.asarray(pressure, float)
+    p0 = float(p.mean())
+    comps = [component(f"microphone readings (scatter of the mean of {len(p)})", "A", p0,
+                       float(p.std(ddof=1)) / math.sqrt(len(p)) if len(p) > 1 else 0.0, 1.0, "scatter")]
+    mic = role_identity(run, "microphone")
+    s, s_std = mic.get("sensitivity"), mic.get("sensitivity_std")
+    if s and s_std is not None:
+        comps.append(relative("microphone sensitivity (calibration chart)", "B", float(s_std) / float(s), p0,
+                              str(mic.get("sensitivity_std_source", "bench file")), value=float(s), power=-1.0))
+    std, budget = combine(comps)
+    return {"acoustic_pressure": p0, "acoustic_pressure_std": std, "acoustic_pressure_budget": budget}
+
+
+def amplitude_budget(run, fit, z, f_ac, k, z_plumb, kz, z0, wire_length, wire_length_std) -> dict:
+    """The fitted force amplitude's budget: the fit (type A), the wire stiffness through its
+    length (k = (P_s + P_w / 2) / L, Lambert 2010 sec. 5.5.3: F proportional to 1 / L) and the
+    camera's scale (type B: a scale error eps moves every position by eps z and every delta by
+    -eps (z - z_plumb); its sensitivity by re-fitting with eps = 1e-3)."""
+    from .budget import combine, component, pixel_size_scale, relative
+
+    A = fit["amplitude"]
+    comps = [component("sinusoid fit (curve_fit covariance)", "A", A, fit["amplitude_std"], 1.0, "scatter"),
+             relative("wire length (wire stiffness)", "B", wire_length_std / wire_length, A,
+                      "settings wire_length_uncertainty", value=wire_length, power=-1.0)]
+    u_pix, source = pixel_size_scale(run)
+    eps = 1e-3
+    try:
+        moved = fit_sinusoid(np.asarray(z) * (1 + eps), np.asarray(f_ac) + k * eps * (np.asarray(z) - z_plumb),
+                             kz, z0)
+        comps.append(component("camera pixel size (relative)", "B", 1.0, u_pix, (moved["amplitude"] - A) / eps,
+                               source))
+    except RuntimeError:
+        pass
+    std, budget = combine(comps)
+    return {"fitted_force_amplitude_std": std, "fitted_force_amplitude_budget": budget}
+
+
 def analyze_run(run) -> dict:
     s = run.streams
     for name in ("sphere", "delta", "pressure"):
@@ -253,7 +297,9 @@ def analyze_run(run) -> dict:
         "pressure": p0, "pressure_std": float(np.std(pressure)), "unstable_zones": zones, "jumps": len(jumps),
         "points": int(n), "status": run.status,
     }
-    out["acoustic_pressure"], out["acoustic_pressure_std"] = p0, float(np.std(pressure))
+    out.update(pressure_budget(run, pressure))
+    out.update(amplitude_budget(run, fit, z, f_ac, k, z_plumb, kz, z0, L,
+                                float(settings.get("wire_length_uncertainty", 1e-3))))
     out["model_curve_position"], out["model_curve_force"] = z_curve.tolist(), curve.tolist()
     out.update(_base_sensor_check(run, settings))
     out.update(remeasure_frames(run, z))

@@ -75,3 +75,14 @@ def pixel_size_scale(run, instrument: str = "camera") -> tuple[float, str]:
     if isinstance(cfg.get("pixel_size_tolerance"), (int, float)):
         return float(cfg["pixel_size_tolerance"]), f"bench file [instruments.{instrument}] pixel_size_tolerance"
     return CAMERA_PIXEL_SIZE_TOLERANCE, "assumed lens magnification tolerance (1 %); calibrate-camera measures it"
+
+
+def role_identity(run, role: str) -> dict:
+    """The instrument identity the run recorded for ``role`` (its bench file's [roles])."""
+    import tomllib
+
+    try:
+        roles = tomllib.loads(str(run.meta("bench_config", "") or "")).get("roles", {})
+    except tomllib.TOMLDecodeError:
+        roles = {}
+    return (run.meta("instruments", {}) or {}).get(roles.get(role, role), {}) or {}

@@ -13,6 +13,7 @@ ASSUMPTIONS
 |------|-------|-----|
 | input | the conditioning amplifier's detected output: a DC level proportional to the pressure amplitude | a 40 kHz waveform would need >= 200 kS/s; the seed gives the amplitude ``p`` only |
 | Type 4138 nominal sensitivity | 1 mV/Pa (-60 dB re 1 V/Pa) | B&K product data (figure as recalled, not re-read here); the bench file takes the chart's value |
+| chart uncertainty | 1.5 % (relative standard uncertainty of the chart's sensitivity) | a chart's stated calibration uncertainty, assumed (``SENSITIVITY_TOLERANCE``); the bench file's ``sensitivity_std`` replaces it |
 | level check | a reading below ``min_pressure`` (Pa) with the drive on is "no field" | the protocol decides; the driver only converts |
 """
 from __future__ import annotations
@@ -24,10 +25,15 @@ import numpy as np
 from .errors import ProtocolError
 
 
+#: the chart sensitivity's relative standard uncertainty when the bench file gives none (assumed;
+#: see ASSUMPTIONS above)
+SENSITIVITY_TOLERANCE = 0.015
+
+
 class ConditionedMicrophone:
     def __init__(self, ai, channel: int = 0, sensitivity: float | None = None, gain: float = 1.0,
                  zero: float = 0.0, name: str = "microphone", model: str = "measurement microphone",
-                 certificate: str = ""):
+                 certificate: str = "", sensitivity_std: float | None = None):
         if sensitivity is None or not sensitivity > 0:
             raise ValueError(f"{name}: the sensitivity (V/Pa) comes from the microphone's calibration "
                              f"chart and must be positive, got {sensitivity}")
@@ -37,6 +43,11 @@ class ConditionedMicrophone:
         self.microphone_sensitivity, self.gain, self.zero = float(sensitivity), float(gain), float(zero)
         self.sensitivity = self.microphone_sensitivity * self.gain
         self.certificate = certificate
+        if sensitivity_std is None:
+            self.sensitivity_std = SENSITIVITY_TOLERANCE * self.microphone_sensitivity
+            self.sensitivity_std_source = "assumed: a calibration chart's 1.5 % (drivers/microphone.py ASSUMPTIONS)"
+        else:
+            self.sensitivity_std, self.sensitivity_std_source = float(sensitivity_std), "bench file"
 
     def to_pressure(self, volts):
         return (np.asarray(volts, dtype=float) - self.zero) / self.sensitivity
@@ -51,7 +62,9 @@ class ConditionedMicrophone:
     def identity(self) -> dict:
         return {"instrument": self.name, "model": self.model, "channel": self.channel,
                 "sensitivity": self.microphone_sensitivity, "gain": self.gain, "zero": self.zero,
-                "certificate": self.certificate, "units": {"sensitivity": "V/Pa", "zero": "V"},
+                "sensitivity_std": self.sensitivity_std, "sensitivity_std_source": self.sensitivity_std_source,
+                "certificate": self.certificate,
+                "units": {"sensitivity": "V/Pa", "sensitivity_std": "V/Pa", "zero": "V"},
                 "input": self.ai.identity()}
 
 
@@ -71,10 +84,13 @@ def _spec():
         zero: Q("V") = 0.0
         model: str = "measurement microphone"
         certificate: str = ""
+        #: the chart sensitivity's standard uncertainty (SENSITIVITY_TOLERANCE when absent)
+        sensitivity_std: Q("V/Pa", ge=0) | None = None
 
     def build(c, name, deps, env):
         return ConditionedMicrophone(deps["input"], channel=c.channel, sensitivity=c.sensitivity, gain=c.gain,
-                                     zero=c.zero, name=name, model=c.model, certificate=c.certificate)
+                                     zero=c.zero, name=name, model=c.model, certificate=c.certificate,
+                                     sensitivity_std=c.sensitivity_std)
 
     return DriverSpec("microphone", MicrophoneConfig, build, (Microphone,), depends_on=("input",),
                       description="measurement microphone + conditioning amplifier on a voltage input")

@@ -192,6 +192,8 @@ class ShockAbsorber(Protocol):
         "stiffness_z": Setting(0.0, "N/m", ge=0, help="nominal k_z, used (and flagged) only without a calibration file"),
         "stiffness_x": Setting(0.0, "N/m", ge=0, help="nominal k_x, used (and flagged) only without a calibration file"),
         "nominal_uncertainty": Setting(0.05, "", gt=0, help="relative uncertainty of a nominal stiffness"),
+        "nominal_play_bound": Setting(2e-6, "m", ge=0, help="without a calibration file, the flexure's play "
+                                      "is taken as anywhere in [0, bound] (Lambert 2010, fig. 5.28: about 2 um)"),
         "axes": Setting("axial,radial", kind=str, help="directions to characterize, in order"),
         "start_z": Setting(None, "m", help="stage_z position clear of the pivot"),
         "start_x": Setting(None, "m", help="stage_x position clear of the pivot"),
@@ -229,10 +231,12 @@ class ShockAbsorber(Protocol):
             self.calibrated = True
         elif s["stiffness_z"] > 0 and s["stiffness_x"] > 0:
             kz, kx, rel = s["stiffness_z"], s["stiffness_x"], s["nominal_uncertainty"]
+            # an uncalibrated play is not zero: uniform over [0, bound] (GUM 4.3.7, rectangular)
+            play, play_std = s["nominal_play_bound"] / 2, s["nominal_play_bound"] / math.sqrt(12.0)
             self.calibration = {"stiffness_z": kz, "stiffness_z_std": rel * kz, "stiffness_x": kx,
                                 "stiffness_x_std": rel * kx, "cross_talk_zx": 0.0, "cross_talk_xz": 0.0,
-                                "hysteresis_z": 0.0, "hysteresis_x": 0.0, "hysteresis_z_std": 0.0,
-                                "hysteresis_x_std": 0.0}
+                                "hysteresis_z": play, "hysteresis_x": play, "hysteresis_z_std": play_std,
+                                "hysteresis_x_std": play_std}
             self.calibrated = False
         else:
             raise ConfigError("settings.calibration_file: no flexure calibration (run calibrate-flexure and give "
