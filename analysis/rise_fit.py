@@ -155,9 +155,71 @@ def regimes(curve: dict, radius: float, liq: dict, noise: float) -> list[dict]:
     return [r for r in out if r["end"] > r["start"]] or out[:1]
 
 
+def _mean_std(values, stds) -> float:
+    """The standard uncertainty of a mean of n frames: their scatter / sqrt(n), never below a
+    frame's own std / sqrt(n) (a still column's frames may agree better than each is known)."""
+    n = len(values)
+    scatter = float(np.std(values, ddof=1)) if n > 1 else 0.0
+    return max(scatter, float(np.median(stds))) / math.sqrt(n)
+
+
+def _asymptote(theta_s_deg: float, radius: float, liq: dict, g: float) -> float:
+    """Jurin's height (Lambert 2010, eq. 6.14), where the fitted law's column comes to rest."""
+    return 2 * liq["surface_tension"] * math.cos(math.radians(theta_s_deg)) / (radius * liq["density"] * g)
+
+
+def _asymptote_slope(theta_s_deg: float, radius: float, liq: dict, g: float) -> float:
+    return 2 * liq["surface_tension"] * math.sin(math.radians(theta_s_deg)) / (radius * liq["density"] * g)
+
+
+def fitted_equilibrium(b: dict, law: str, pixel_tolerance: float, pixel_source: str,
+                       radius_tolerance: float) -> dict:
+    """The static angle and the equilibrium height as the best law's fit gives them (its theta_s
+    and the column's rest height, eq. 6.14 at theta_s): a column still rising at the end of the
+    record is not at rest, and its last angle is a dynamic one. Budgets: the fit (type A) and
+    the refits with the pixel size and the tube radius moved by their tolerances (type B)."""
+    from .budget import combine, component
+
+    out = {}
+    for key, name, value in (("static_angle", "theta_s", b["theta_s"]), ("equilibrium_height", "h_inf", b["h_inf"])):
+        stat = b.get(f"{name}_std_stat", b.get(f"{name}_std", 0.0))
+        comps = [component(f"fit of the {law} law to h(t) and theta(t)", "A", value, stat, 1.0, "scatter")]
+        sys_std = b.get(f"{name}_std_sys")
+        if sys_std is not None:
+            comps.append(component(f"refits: pixel size +-{pixel_tolerance:.2%}, tube radius +-{radius_tolerance:.2%}",
+                                   "B", value, sys_std, 1.0, pixel_source))
+        out[key] = value
+        out[f"{key}_std"], out[f"{key}_budget"] = combine(comps)
+    return out
+
+
+def equilibrium_budgets(t, h, h_std, theta, th_std, pixel_tolerance: float, pixel_source: str,
+                        window: float) -> dict:
+    """Budgets (GUM, JCGM 100:2008) of the final height (the mean apex height over the last
+    ``window`` s) and the final angle (the mean angle there): the frames (type A), the
+    column's remaining drift (type B: the trend over the window, a line through the frames,
+    rectangular over its change across the window) and, for the height, the pixel size."""
+    from .budget import combine, component, relative
+
+    out = {}
+    for key, vals, stds, to_unit in (("final_height", h, h_std, 1.0),
+                                     ("final_angle", theta, th_std, math.degrees(1.0))):
+        mean = float(np.mean(vals)) * to_unit
+        comps = [component(f"frames over the last {window:g} s (scatter of the mean of {len(vals)}, not below "
+                           "a frame's own std)", "A", mean, _mean_std(vals, stds) * to_unit, 1.0, "scatter")]
+        if len(vals) > 2 and np.ptp(t) > 0:
+            slope = float(np.polyfit(t - t.mean(), vals, 1)[0]) * to_unit
+            comps.append(component("drift over the window (not yet settled)", "B", slope, abs(slope) * np.ptp(t)
+                                   / math.sqrt(12.0), 1.0, "trend of the frames"))
+        if key == "final_height":
+            comps.append(relative("pixel size", "B", pixel_tolerance, mean, pixel_source, value=1.0))
+        out[f"{key}_std"], out[f"{key}_budget"] = combine(comps)
+    return out
+
+
 def analyze_rise(t, h, h_std, theta_deg, theta_std_deg, radius: float, liq: dict, g: float = G,
                  pixel_tolerance: float = 0.01, radius_tolerance: float = 0.005, settle_window: float = 0.1,
-                 laws=LAWS, h_floor: float = 1e-6) -> dict:
+                 laws=LAWS, h_floor: float = 1e-6, pixel_source: str = "assumed lens tolerance (1 %)") -> dict:
     """The whole analysis on arrays: times from contact (s), apex heights (m), angles (deg)."""
     t, h = np.asarray(t, float), np.asarray(h, float)
     theta = np.radians(np.asarray(theta_deg, float))
@@ -183,10 +245,13 @@ def analyze_rise(t, h, h_std, theta_deg, theta_std_deg, radius: float, liq: dict
     best = min(good, key=lambda k: good[k]["aic"])
     b = good[best]
     # systematic part: refits with the pixel size, then the tube radius, off by its tolerance
-    shifts: dict = {"ca_scale": [], "theta_s": []}
+    shifts: dict = {"ca_scale": [], "theta_s": [], "h_inf": []}
+    b["h_inf"] = _asymptote(b["theta_s"], radius, liq, g)
+    b["h_inf_std"] = _asymptote_slope(b["theta_s"], radius, liq, g) * math.radians(b["theta_s_std"])
     for scale, rad in ((1 + pixel_tolerance, radius), (1.0, radius * (1 + radius_tolerance))):
         alt = fit_law(best, t, h * scale, h_std, theta, th_std, rad, liq, math.radians(b["theta_s"]), g, start=b)
         if "error" not in alt:
+            alt["h_inf"] = _asymptote(alt["theta_s"], rad, liq, g)
             for key in shifts:
                 if key in b:
                     shifts[key].append(alt[key] - b[key])
@@ -199,17 +264,23 @@ def analyze_rise(t, h, h_std, theta_deg, theta_std_deg, radius: float, liq: dict
         b["parameter"], b["parameter_std"] = law_parameter(best, b["ca_scale"], b["ca_scale_std"])
     noise = float(np.median(h_std))
     reg = regimes(b["_curve"], radius, liq, noise)
+    eq = equilibrium_budgets(t[end], h[end], h_std[end], theta[end], th_std[end], pixel_tolerance,
+                             pixel_source, settle_window)
+    eq.update(fitted_equilibrium(b, best, pixel_tolerance, pixel_source, radius_tolerance))
     laws_out = {}
     for law, v in fits.items():
         laws_out[law] = {k: (v[k].tolist() if isinstance(v[k], np.ndarray) else v[k]) for k in v if not k.startswith("_")}
     return {"time": t.tolist(), "height": h.tolist(), "height_std": h_std.tolist(),
             "contact_angle": np.degrees(theta).tolist(), "contact_angle_std": np.degrees(th_std).tolist(),
-            "equilibrium_height": h_eq, "jurin_height": jurin, "jurin_agreement": h_eq / jurin - 1.0,
-            "static_angle": math.degrees(theta_eq), "static_angle_from_height": math.degrees(theta_from_h),
+            "final_height": h_eq, "jurin_height": jurin, "jurin_agreement": h_eq / jurin - 1.0,
+            "final_angle": math.degrees(theta_eq), "static_angle_from_height": math.degrees(theta_from_h),
             "best_law": best, "laws": laws_out, "regimes": reg,
             "oscillating": any(r["regime"] == "oscillating" for r in reg),
             "delta_aic": sorted(v["aic"] - b["aic"] for k, v in good.items() if k != best)[:1] or [math.inf],
+            **eq,
             "units": {"time": "s", "height": "m", "contact_angle": "deg", "equilibrium_height": "m",
+                      "equilibrium_height_std": "m", "static_angle_std": "deg", "final_height": "m",
+                      "final_height_std": "m", "final_angle": "deg", "final_angle_std": "deg",
                       "jurin_height": "m", "static_angle": "deg", "static_angle_from_height": "deg"}}
 
 
@@ -237,8 +308,12 @@ def analyze_run(run) -> dict:
     if keep.sum() < 20:
         raise ModelError(f"{run.path}: only {int(keep.sum())} frames after contact")
     m = measure_frames(frames[keep], pixel)
+    from .budget import pixel_size_scale
+
+    rel, rel_source = pixel_size_scale(run)
     out = analyze_rise(times[keep] - t_c, m["apex_height"], m["apex_height_std"], m["contact_angle"],
-                       m["contact_angle_std"], float(sample["tube_radius"]), liq, h_floor=MIN_H_STD_PX * pixel)
+                       m["contact_angle_std"], float(sample["tube_radius"]), liq, h_floor=MIN_H_STD_PX * pixel,
+                       pixel_tolerance=rel, pixel_source=rel_source)
     out.update(contact_time=t_c, pixel_size=pixel, bore_radius_image=m["bore_radius"],
                tube_radius=float(sample["tube_radius"]), frames=int(keep.sum()), frames_failed=m["failed"],
                settled=bool(run.events_of("settled")), liquid=liq.get("name"), status=run.status)

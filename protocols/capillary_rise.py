@@ -174,9 +174,11 @@ class CapillaryRise(Protocol):
 
     @staticmethod
     def summary(r: dict) -> str:
-        lines = [f"equilibrium height {r['equilibrium_height'] * 1e3:.4g} mm, Jurin {r['jurin_height'] * 1e3:.4g} mm "
-                 f"(static angle {r['static_angle']:.3g} deg from the image, {r['static_angle_from_height']:.3g} "
-                 f"deg from the height)",
+        lines = [f"equilibrium height {r['equilibrium_height'] * 1e3:.4g} +- {r['equilibrium_height_std'] * 1e3:.2g} mm "
+                 f"and static angle {r['static_angle']:.3g} +- {r['static_angle_std']:.2g} deg (the best law's fit)",
+                 f"final height {r['final_height'] * 1e3:.4g} +- {r['final_height_std'] * 1e3:.2g} mm, Jurin "
+                 f"{r['jurin_height'] * 1e3:.4g} mm at the final angle {r['final_angle']:.3g} deg "
+                 f"({r['static_angle_from_height']:.3g} deg from the height)",
                  f"{'law':>22} {'parameter':>20} {'rms (um)':>9} {'AIC':>10}"]
         for law, v in r["laws"].items():
             par = f"{v['parameter']:.4g} +- {v['parameter_std']:.2g}" if v.get("parameter_name") else "-"
