@@ -9,7 +9,8 @@ p = h h' and X = h^2 / 2 it reads
 
 which has no 1/h singularity at the start (the analysis, analysis.capillary_rise, integrates
 h'' itself with LSODA from a small h0). The world steps it with a fixed-step classical
-Runge-Kutta (4th order) as the camera asks for later instants. h is the height of the
+Runge-Kutta (4th order) as the camera asks for later instants, or, where that is unstable (a
+viscous oil in a fine tube: 8 nu dt / R^2 > 1), with an implicit Radau method. h is the height of the
 meniscus apex above the bath (the height Jurin's law 6.14 gives for a spherical cap).
 
 The dynamic contact angle follows one law, drawn per bench seed, with its capillary number
@@ -99,7 +100,19 @@ class AngleLaw:
 
 
 class RiseODE:
-    """The column after contact, stepped by RK4 on (X = h^2/2, p = h h') at a fixed step."""
+    """The column after contact on (X = h^2/2, p = h h').
+
+    Where the viscous rate c = 8 nu / R^2 keeps c dt small (the classical RK4's stability bound
+    is c dt < 2.8), a fixed-step RK4 at ``dt``, its samples kept on that grid. A viscous oil in
+    a fine tube is stiff (DC200-60000 at R = 0.1 mm: c = 5e7 /s, and the column takes days to
+    reach Jurin's height): there an implicit Radau IIA method of order 5 (scipy's solve_ivp,
+    adaptive steps) is used instead, its dense output kept piece by piece."""
+
+    #: c dt beyond which the fixed-step RK4 is not used (well inside its stability bound 2.8)
+    STIFF = 1.0
+    #: the fixed-step grid's span (s): later instants (a slow column's approach to Jurin's
+    #: height) continue with the adaptive method from the grid's last state
+    HORIZON = 4.0
 
     def __init__(self, radius: float, liquid: liquids.Liquid, law: AngleLaw, dt: float = 1e-4,
                  h0: float = 1e-6):
@@ -110,6 +123,10 @@ class RiseODE:
         self.X, self.p = 0.5 * h0 * h0, 0.0
         self.n = 0
         self.hs, self.thetas = [h0], [law.theta_s]
+        self.stiff = self.c * dt > self.STIFF
+        self._pieces: list = []            # dense solutions of the stiff integration, in time order
+        self._t = 0.0
+        self._grid_end = 0.0               # the fixed-step grid covers [0, _grid_end] once switched
 
     def _rhs(self, X: float, p: float) -> tuple[float, float, float]:
         h = math.sqrt(2.0 * X) if X > 0 else 1e-15
@@ -117,6 +134,9 @@ class RiseODE:
         return p, self.a * math.cos(th) - G * h - self.c * p, th
 
     def advance_to(self, tau: float) -> None:
+        if self.stiff:
+            self._advance_stiff(tau)
+            return
         dt, f = self.dt, self._rhs
         X, p = self.X, self.p
         hs, ths = self.hs, self.thetas
@@ -133,10 +153,41 @@ class RiseODE:
             ths.append(self.law(self.m * p / h))
         self.X, self.p = X, p
 
+    def _advance_stiff(self, tau: float) -> None:
+        from scipy.integrate import solve_ivp
+
+        if tau <= self._t:
+            return
+        end = max(tau, 2.0 * self._t, self._t + 0.1)       # pieces that grow with time: few calls
+        scale = 0.5 * (self.a / G) ** 2                    # X at Jurin's height, for the tolerances
+        sol = solve_ivp(lambda t, y: self._rhs(max(y[0], 1e-30), y[1])[:2], (self._t, end), [self.X, self.p],
+                        method="Radau", rtol=1e-8, atol=[1e-12 * scale, 1e-12 * scale * self.c],
+                        dense_output=True)
+        if not sol.success:
+            raise RuntimeError(f"capillary rise: the stiff integration failed ({sol.message})")
+        self._pieces.append((self._t, end, sol.sol))
+        self._t = end
+        self.X, self.p = float(sol.y[0, -1]), float(sol.y[1, -1])
+
+    def _stiff_at(self, tau: float) -> tuple[float, float]:
+        self._advance_stiff(tau)
+        for t0, t1, dense in self._pieces:
+            if t0 <= tau <= t1:
+                X, p = dense(tau)
+                break
+        h = math.sqrt(2.0 * max(float(X), 0.0))
+        return h, self.law(self.m * float(p) / h) if h > 0 else self.law.theta_s
+
     def at(self, tau: float) -> tuple[float, float]:
         """(apex height, dynamic angle) at ``tau`` s after contact."""
         if tau <= 0:
             return 0.0, self.law.theta_s
+        if not self.stiff and tau + self.dt > self.HORIZON:
+            self.advance_to(self.HORIZON)
+            self.stiff, self._t = True, self.n * self.dt
+            self._grid_end = self._t
+        if self.stiff and tau >= self._grid_end:
+            return self._stiff_at(tau)
         self.advance_to(tau + self.dt)
         x = tau / self.dt
         i = int(x)
@@ -188,7 +239,7 @@ class RiseWorld:
         self.contact_time: float | None = None
         self._checked = 0.0
         jurin = 2 * self.liq.surface_tension * math.cos(self.law.theta_s) / (self.radius * self.liq.density * G)
-        self.truth = {"method": "1D Newton law (6.17) in (h^2/2, h h'), fixed-step RK4 (100 us), own angle laws",
+        self.truth = {"method": "1D Newton law (6.17) in (h^2/2, h h'), " + ("Radau (stiff)" if self.ode.stiff else "fixed-step RK4 (100 us)") + ", own angle laws",
                       "law": law, "ca_scale": k, "law_parameter": self.law.parameter(), "theta_s_deg": ts,
                       "tube_radius": self.radius, "jurin_height": jurin, "liquid": cfg.liquid}
 
