@@ -24,7 +24,6 @@ import numpy as np
 
 from .errors import ProtocolError
 
-
 #: the chart sensitivity's relative standard uncertainty when the bench file gives none (assumed;
 #: see ASSUMPTIONS above)
 SENSITIVITY_TOLERANCE = 0.015

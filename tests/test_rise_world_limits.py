@@ -12,7 +12,7 @@ import math
 import pytest
 
 from capillab.analysis import liquids
-from capillab.simulators.rise_world import G, AngleLaw, RiseODE
+from capillab.simulators.rise_world import AngleLaw, G, RiseODE
 
 RADII = (0.1e-3, 0.2e-3, 0.5e-3, 1.0e-3)
 THETA = math.radians(20.0)
