@@ -86,3 +86,55 @@ def role_identity(run, role: str) -> dict:
     except tomllib.TOMLDecodeError:
         roles = {}
     return (run.meta("instruments", {}) or {}).get(roles.get(role, role), {}) or {}
+
+
+#: which calibration measures an input (a word of the component's name -> the protocol that
+#: replaces its tolerance by a measured value and std)
+CALIBRATIONS = (
+    ("pixel size", "calibrate-camera"), ("beam stiffness", "calibrate-beam"),
+    ("force sensor", "calibrate-force-sensor"), ("shuttle stiffness", "calibrate-shuttle"),
+    ("k_sh", "calibrate-shuttle"), ("scale", "calibrate-displacement-sensor"),
+    ("deflection sensitivity", "calibrate-lever"), ("cantilever stiffness", "calibrate-lever"),
+    ("thermal noise", "calibrate-lever"), ("flexure", "calibrate-flexure"), ("play", "calibrate-flexure"),
+)
+
+
+def calibration_for(component: dict) -> str | None:
+    """The calibration protocol that would measure this (type B) component's input, if any."""
+    if component.get("type") != "B" or str(component.get("source", "")).startswith("calibration file"):
+        return None
+    name = str(component.get("name", "")).lower()
+    return next((proto for word, proto in CALIBRATIONS if word in name), None)
+
+
+def budgets_of(result: dict) -> list[dict]:
+    """Every budget in an analysis result, one entry per reported number: {"result" (its key,
+    with [i] for a per-cycle list), "value", "std", "unit", "components" (largest first),
+    "advice" (which calibration would shrink the std most, or "")}."""
+    units = result.get("units") or {}
+    out = []
+    for key in result:
+        if not key.endswith("_budget"):
+            continue
+        name = key[: -len("_budget")]
+        budget, value, std = result[key], result.get(name), result.get(f"{name}_std")
+        rows = [(None, budget, value, std)]
+        if isinstance(budget, list) and budget and isinstance(budget[0], list):
+            rows = [(i, b, value[i] if isinstance(value, list) and i < len(value) else None,
+                     std[i] if isinstance(std, list) and i < len(std) else None) for i, b in enumerate(budget)]
+        for i, comps, v, s in rows:
+            if not isinstance(comps, list) or not comps or not all(isinstance(c, dict) for c in comps):
+                continue
+            comps = sorted(comps, key=lambda c: -float(c.get("contribution", 0.0)))
+            out.append({"result": name + (f"[{i}]" if i is not None else ""), "value": v, "std": s,
+                        "unit": units.get(name, ""), "components": comps, "advice": _advice(comps)})
+    return out
+
+
+def _advice(comps: list[dict]) -> str:
+    for c in comps:                      # largest first: the first one a calibration measures
+        proto = calibration_for(c)
+        if proto:
+            return (f"{proto} would shrink it most: its {c['name']} is {c.get('percent', 0.0):.0f} % of the "
+                    "variance")
+    return ""

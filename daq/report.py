@@ -39,6 +39,41 @@ def _result_rows(result: dict) -> list[tuple]:
     return rows
 
 
+BUDGET_HEAD = ("component", "type", "value", "std", "sensitivity", "contribution", "%", "source")
+
+
+def budget_sections(result: dict) -> list[tuple[str, list[tuple], str]]:
+    """The uncertainty budget of each result that has one (GUM, JCGM 100:2008), largest
+    component first: (title "result = value +- std unit", rows (BUDGET_HEAD), advice)."""
+    from capillab.analysis.budget import budgets_of
+
+    out = []
+    for b in budgets_of(result):
+        v, s, unit = b["value"], b["std"], b["unit"]
+        title = b["result"] + (" = " + format_value(v, unit, s if isinstance(s, (int, float)) else None)
+                               if isinstance(v, (int, float)) else "")
+        rows = [(c.get("name", ""), c.get("type", ""), f"{c.get('value', math.nan):.6g}", f"{c.get('std', math.nan):.3g}",
+                 f"{c.get('sensitivity', math.nan):.3g}", format_value(c.get("contribution", math.nan), unit),
+                 f"{c.get('percent', math.nan):.1f}", c.get("source", "")) for c in b["components"]]
+        out.append((title, rows, b["advice"]))
+    return out
+
+
+def _budget_html(result: dict) -> list[str]:
+    sections = budget_sections(result)
+    if not sections:
+        return []
+    parts = ["<h2>Uncertainty budgets</h2>",
+             "<p>Each result's standard uncertainty from its components (GUM, JCGM 100:2008): "
+             "type A from the scatter, type B from tolerances, calibrations and sampling limits; "
+             "contribution = |sensitivity| x std, in the result's units; % of the combined variance.</p>"]
+    for title, rows, advice in sections:
+        parts += [f"<h3>{html.escape(title)}</h3>", _table(rows, BUDGET_HEAD)]
+        if advice:
+            parts.append(f"<p>{html.escape(advice)}</p>")
+    return parts
+
+
 def _table_pages(title: str, rows: list[tuple], head: tuple, per_page: int = 34):
     """The HTML report's tables as PDF pages (matplotlib tables, A4 portrait)."""
     import matplotlib
@@ -96,6 +131,10 @@ def write_report(path: str | Path, out_dir: str | Path, fmt: str = "html") -> Pa
                         "uid", "status", "reason", "start_time", "end_time", "operator",
                         "capillab_version")], ("", "")),
                     ("Results", _result_rows(result), ("quantity", "value")),
+                    ("Uncertainty budgets",
+                     [(title if i == 0 else "", row[0], row[1], row[5], row[6], row[7])
+                      for title, rows, _ in budget_sections(result) for i, row in enumerate(rows)],
+                     ("result", "component", "type", "contribution", "%", "source")),
                     ("Settings", sorted((k, str(v)) for k, v in settings.items()), ("setting", "value")),
                     ("Sample", sorted((k, str(v)) for k, v in sample.items()), ("key", "value"))):
                 for fig in _table_pages(f"{run.protocol} run {stem}: {title}", rows, head):
@@ -114,6 +153,7 @@ def write_report(path: str | Path, out_dir: str | Path, fmt: str = "html") -> Pa
              _table([(k, run.attrs.get(k, "")) for k in ("status", "reason", "start_time", "end_time",
                                                          "operator", "capillab_version")], ("", "")),
              "<h2>Results</h2>", _table(_result_rows(result), ("quantity", "value"))]
+    parts += _budget_html(result)
     parts.append("<h2>Figures</h2>")
     for name, fig in figs.items():
         buf = io.BytesIO()

@@ -232,6 +232,10 @@ def cmd_info(args) -> int:
         except KeyError:
             print_json(shown["results"])
         return 0
+    if run.results is not None:
+        from .report import budget_sections
+
+        info["budgets"] = [{"result": t, "components": rows, "advice": a} for t, rows, a in budget_sections(run.results)]
     if args.json:
         print_json(info)
         return 0
@@ -252,7 +256,21 @@ def cmd_info(args) -> int:
     for v in info["analyses"]:
         changed = ", ".join(f"{k} {a!r} -> {b!r}" for k, (a, b) in v["changed"].items()) or "as recorded"
         print(f"{'analysis':>16}: v{v['version']:03d} {printable(v['created'])} ({printable(changed)})")
+    _print_budgets(info.get("budgets", []))
     return 0
+
+
+def _print_budgets(budgets: list[dict]) -> None:
+    """Each headline result's uncertainty budget, largest component first (GUM components)."""
+    if not budgets:
+        return
+    print(f"{'budgets':>16}: {len(budgets)} results (component, type, contribution, % of the variance, source)")
+    for b in budgets:
+        print(f"  {printable(b['result'])}")
+        for name, kind, _v, _s, _sens, contribution, percent, source in b["components"]:
+            print(f"    {printable(name)[:60]:60s} {kind}  {contribution:>14s} {percent:>6s} %  {printable(source)}")
+        if b["advice"]:
+            print(f"    -> {printable(b['advice'])}")
 
 
 def _software_line(code: dict) -> str:

@@ -32,9 +32,9 @@ ASSUMPTIONS = {
 #: them: what an uncertainty budget takes for a certificate's or a nominal figure (none of them
 #: found in public material, so listed in identity()["std_sources"] as assumed)
 TOLERANCES = {
-    "sensitivity": (0.015, "certificate's sensitivity, 1.5 % (assumed; calibrate-force-sensor measures it)"),
-    "resonance": (0.03, "nominal resonance, 3 % (assumed; calibrate-force-sensor measures it)"),
-    "damping_ratio": (0.20, "nominal damping ratio of the sensing element, 20 % (assumed; "
+    "sensitivity": (0.015, "the certificate's sensitivity to 1.5 % (calibrate-force-sensor measures it)"),
+    "resonance": (0.03, "the nominal resonance to 3 % (calibrate-force-sensor measures it)"),
+    "damping_ratio": (0.20, "the sensing element's nominal damping ratio to 20 % ("
                             "calibrate-force-sensor measures it)"),
 }
 
