@@ -46,6 +46,7 @@ class SampleModel(StrictModel):
     pad_radius: Q("m", gt=0) | None = None
     gap: Q("m", gt=0) | None = None
     shuttle_mass: Q("kg", gt=0) | None = None
+    shuttle_mass_std: Q("kg", ge=0) | None = None            # its weighing's std (calibrate-shuttle)
     shuttle_stiffness: Q("N/m", gt=0) | None = None
     shuttle_stiffness_std: Q("N/m", ge=0) | None = None      # its tolerance (analysis budgets)
     # acoustic wire technique (analysis/acoustic.py; Lambert 2010, sec. 5.5)

@@ -35,6 +35,9 @@ from .lateral import record
 from .motion import prepare_stage, wait_on_target
 
 G = 9.81
+#: the resolution of the balance that weighs the shuttle when [sample] gives no
+#: shuttle_mass_std: an analytical balance's 0.1 mg readability (assumed)
+SHUTTLE_BALANCE_READABILITY = 0.1e-6
 
 
 def _event_number(event) -> float:
@@ -190,8 +193,11 @@ class CalibrateShuttle(Protocol):
         r = lateral_fit.fit_ringdown(s.time[ring], s.value[ring])
         w, tau = r["omega"], r["tau_c"]
         k_res = mass * (w ** 2 + 1.0 / tau ** 2)
-        # the shuttle's mass is weighed (taken exact here); the fit's covariance gives the rest
+        # the fit's covariance, and the weighed mass: [sample] shuttle_mass_std, else an
+        # analytical balance's 0.1 mg readability (rectangular, GUM 4.3.7)
         k_res_std = mass * math.hypot(2 * w * r.get("omega_std", 0.0), 2 * r["tau_c_std"] / tau ** 3)
+        mass_std = float(sample.get("shuttle_mass_std") or 0.0) or SHUTTLE_BALANCE_READABILITY / math.sqrt(12.0)
+        k_res_std = math.hypot(k_res_std, k_res * mass_std / mass)
         held = (s.time >= ev["force"].time) & (s.time <= ev["force-end"].time)
         rf = lateral_fit.fit_ringdown(s.time[held], s.value[held])
         force = _event_number(ev["force"])
@@ -221,7 +227,9 @@ class CalibrateShuttle(Protocol):
         # the combined value: the resonance method's, its std covering the two methods'
         # disagreement (rectangular, half-width the difference)
         stiffness_std, stiffness_budget = combine([
-            component("resonance fit (ring-down frequency and decay)", "A", k_res, k_res_std, 1.0, "scatter"),
+            component("resonance (ring-down fit and the weighed shuttle mass)", "A", k_res, k_res_std, 1.0,
+                      "scatter; [sample] shuttle_mass_std" if sample.get("shuttle_mass_std")
+                      else "scatter; a 0.1 mg balance's readability"),
             component("disagreement of the resonance and known-force methods", "B", k_force - k_res,
                       abs(k_force - k_res) / math.sqrt(3.0), 1.0, "the known-force method")])
         out = {"stiffness_resonance": k_res, "stiffness_resonance_std": k_res_std,
