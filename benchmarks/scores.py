@@ -4,6 +4,7 @@
     python benchmarks/scores.py -p pull-off -p harmonic --seeds 1-3
     python benchmarks/scores.py --set pull-off:cycles=1 # light settings for one protocol
     python benchmarks/scores.py --all-rows              # print every row, not only the bad ones
+    python benchmarks/scores.py --light                 # the test's short runs (LIGHT)
 
 Each protocol runs on its in-process simulated bench (simulated clock) through the session API
 (``RunRequest(..., sim=True, seed=N)``); the world draws its imperfect parts from the seed and
@@ -128,6 +129,28 @@ SCORES: dict[str, list[Score]] = {
 }
 
 
+#: short runs for the test's table (tests/test_scores_table.py, ``--light``): few cycles, coarse
+#: but honest sampling; every scored result still comes out
+LIGHT: dict[str, dict] = {
+    "pull-off": {"cycles": 1, "dwell": 0.05, "approach_speed": 1e-3, "retract_speed": 1e-3, "travel_speed": 5e-3},
+    "harmonic": {"frequencies": "50:1000:3", "min_duration": 0.05, "cycles": 3, "settle_cycles": 1},
+    "lateral-static": {"shifts": "0um:60um:3", "settle": 0.1, "record_time": 0.1},
+    "lateral-dynamic": {"repeats": 1, "record_time": 1.0},
+    "calibrate-beam": {"masses": "0,10mg,20mg", "samples": 10, "settle": 0.05},
+    "calibrate-shuttle": {"ring_time": 1.0, "force_time": 1.0},
+    "calibrate-camera": {"frames": 2},
+    "calibrate-force-sensor": {"steps": 2},
+    "afm-pull-off": {"humidities": "50", "cycles": 1, "thermal_time": 0.2},
+    "calibrate-lever": {"thermal_time": 0.2},
+    "acoustic-wire": {"return_sweep": False, "step": 1.2e-3},
+    "calibrate-displacement-sensor": {"steps": "0um:1mm:3", "record_time": 0.05},
+    "calibrate-flexure": {"masses": "0,20g,50g,200g", "samples": 32},
+    "shock-absorber": {"cycles": 1},
+    "contact-angle-hysteresis": {"images": 3},
+    "gripper-feeding": {"dips": 1, "images": 3},
+}
+
+
 def _get(d: dict, k: str | None):
     return None if k is None else d.get(k)
 
@@ -189,6 +212,22 @@ def run_one(protocol: str, seed: int, out_dir: str, overrides: dict) -> tuple[li
     return rows, ""
 
 
+def table(protocols, seeds, settings) -> tuple[list[dict], list[str]]:
+    """Every (protocol, seed) run scored: (rows, problems); ``settings(protocol)`` its overrides."""
+    import tempfile
+
+    rows: list[dict] = []
+    problems: list[str] = []
+    with tempfile.TemporaryDirectory() as out:
+        for proto in protocols:
+            for seed in seeds:
+                r, problem = run_one(proto, seed, out, settings(proto))
+                if problem:
+                    problems.append(f"{proto} seed {seed}: {problem}")
+                rows.extend(r)
+    return rows, problems
+
+
 def parse_seeds(text: str) -> list[int]:
     out = []
     for piece in text.split(","):
@@ -214,7 +253,6 @@ def bad(row: dict) -> bool:
 def main(argv=None) -> int:
     import argparse
     import logging
-    import tempfile
 
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("-p", "--protocol", action="append", help="a protocol to score (repeat; default: all)")
@@ -222,6 +260,7 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", default=[], metavar="PROTOCOL:KEY=VALUE",
                    help="a setting for one protocol's runs (repeat)")
     p.add_argument("--all-rows", action="store_true", help="print every row, not only the bad ones")
+    p.add_argument("--light", action="store_true", help="the short settings of tests/test_scores_table.py (LIGHT)")
     args = p.parse_args(argv)
     logging.getLogger("capillab").setLevel(logging.ERROR)
     protocols = args.protocol or list(SCORES)
@@ -230,15 +269,8 @@ def main(argv=None) -> int:
         p.error(f"no scores for {', '.join(unknown)} (scored: {', '.join(SCORES)})")
     seeds = parse_seeds(args.seeds)
     sets = parse_sets(args.set)
-    rows: list[dict] = []
-    problems: list[str] = []
-    with tempfile.TemporaryDirectory() as out:
-        for proto in protocols:
-            for seed in seeds:
-                r, problem = run_one(proto, seed, out, sets.get(proto, {}))
-                if problem:
-                    problems.append(f"{proto} seed {seed}: {problem}")
-                rows.extend(r)
+    rows, problems = table(protocols, seeds, lambda proto: ({**LIGHT.get(proto, {})} if args.light else {})
+                           | sets.get(proto, {}))
     print(f"{'protocol':26s} {'result':34s} {'seed':>4s} {'value':>13s} {'truth':>13s} {'std':>11s} {'z':>9s}")
     for r in rows:
         if args.all_rows or bad(r):

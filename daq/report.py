@@ -133,7 +133,7 @@ def write_report(path: str | Path, out_dir: str | Path, fmt: str = "html") -> Pa
                     ("Results", _result_rows(result), ("quantity", "value")),
                     ("Uncertainty budgets",
                      [(title if i == 0 else "", row[0], row[1], row[5], row[6], row[7])
-                      for title, rows, _ in budget_sections(result) for i, row in enumerate(rows)],
+                      for title, lines, _ in budget_sections(result) for i, row in enumerate(lines)],
                      ("result", "component", "type", "contribution", "%", "source")),
                     ("Settings", sorted((k, str(v)) for k, v in settings.items()), ("setting", "value")),
                     ("Sample", sorted((k, str(v)) for k, v in sample.items()), ("key", "value"))):

@@ -58,6 +58,18 @@ def write_calibration(run, table: str, values: dict, extra: dict | None = None) 
     return path
 
 
+def _mean_std(values) -> float:
+    """The standard uncertainty of a mean of readings: their scatter / sqrt(n), never below a
+    reading step's (the smallest difference between readings; rectangular, GUM F.2.2.1) / sqrt(12)
+    when the readings do not scatter past it."""
+    v = np.asarray(values, float)
+    if len(v) < 2:
+        return 0.0
+    steps = np.diff(np.unique(v))
+    step = float(steps.min()) if len(steps) else 0.0
+    return max(float(np.std(v, ddof=1)) / math.sqrt(len(v)), step / math.sqrt(12.0))
+
+
 def _sensor_identity(run, role: str) -> dict:
     """The identity the run recorded for the instrument in ``role`` (from its bench config)."""
     return lateral_fit._role_identity(run, role)
@@ -114,15 +126,22 @@ class CalibrateBeam(Protocol):
     def analyze(run) -> dict:
         s = run.streams["deflection"]
         ends = {e.cycle: e.time for e in run.events if e.kind == "mass-end"}
-        masses, defl = [], []
+        masses, defl, sigma = [], [], []
         for e in run.events:
             if e.kind == "mass":
                 m = (s.time >= e.time) & (s.time <= ends.get(e.cycle, s.time[-1]))
                 masses.append(_event_number(e))
                 defl.append(float(np.mean(s.value[m])))
+                sigma.append(_mean_std(s.value[m]))
         force = np.array(masses) * G
         d = np.array(defl) - defl[0]
         fit = lateral_fit.line_fit(-d, force)          # weight pulls the beam towards -z
+        # a few masses read by a quantised sensor can sit on a line to the last digit: the slope's
+        # std is never below what the means' own stds give (sigma_d propagated through k = F / d)
+        x = -d - np.mean(-d)
+        floor = abs(fit["slope"]) * math.sqrt(float(np.sum((x * np.array(sigma)) ** 2))) / float(np.sum(x * x)) \
+            if np.any(x) else 0.0
+        fit["slope_std"] = max(fit["slope_std"], floor)
         full_scale = float(np.max(np.abs(force))) or 1.0
         out = {"stiffness": fit["slope"], "stiffness_std": fit["slope_std"], "r2": fit["r2"],
                "linearity": fit["max_residual"] / full_scale, "masses": masses, "deflection": d.tolist(),
