@@ -144,7 +144,9 @@ LIGHT: dict[str, dict] = {
     "calibrate-lever": {"thermal_time": 0.2},
     "acoustic-wire": {"return_sweep": False, "step": 1.2e-3},
     "calibrate-displacement-sensor": {"steps": "0um:1mm:3", "record_time": 0.05},
-    "calibrate-flexure": {"masses": "0,20g,50g,200g", "samples": 32},
+    # fewer masses than the default five leave its fit with too few degrees of freedom for an
+    # honest std (4 masses: 3 of 30 results beyond 3 sigma): the default settings
+    "calibrate-flexure": {},
     "shock-absorber": {"cycles": 1},
     "contact-angle-hysteresis": {"images": 3},
     "gripper-feeding": {"dips": 1, "images": 3},
