@@ -35,6 +35,9 @@ from .lateral import record
 from .motion import prepare_stage, wait_on_target
 
 G = 9.81
+#: the resolution of the balance that weighs the shuttle when [sample] gives no
+#: shuttle_mass_std: an analytical balance's 0.1 mg readability (assumed)
+SHUTTLE_BALANCE_READABILITY = 0.1e-6
 
 
 def _event_number(event) -> float:
@@ -53,6 +56,18 @@ def write_calibration(run, table: str, values: dict, extra: dict | None = None) 
         lines += [f"{k} = {float(v)!r}" for k, v in items.items()]
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def _mean_std(values) -> float:
+    """The standard uncertainty of a mean of readings: their scatter / sqrt(n), never below a
+    reading step's (the smallest difference between readings; rectangular, GUM F.2.2.1) / sqrt(12)
+    when the readings do not scatter past it."""
+    v = np.asarray(values, float)
+    if len(v) < 2:
+        return 0.0
+    steps = np.diff(np.unique(v))
+    step = float(steps.min()) if len(steps) else 0.0
+    return max(float(np.std(v, ddof=1)) / math.sqrt(len(v)), step / math.sqrt(12.0))
 
 
 def _sensor_identity(run, role: str) -> dict:
@@ -111,15 +126,22 @@ class CalibrateBeam(Protocol):
     def analyze(run) -> dict:
         s = run.streams["deflection"]
         ends = {e.cycle: e.time for e in run.events if e.kind == "mass-end"}
-        masses, defl = [], []
+        masses, defl, sigma = [], [], []
         for e in run.events:
             if e.kind == "mass":
                 m = (s.time >= e.time) & (s.time <= ends.get(e.cycle, s.time[-1]))
                 masses.append(_event_number(e))
                 defl.append(float(np.mean(s.value[m])))
+                sigma.append(_mean_std(s.value[m]))
         force = np.array(masses) * G
         d = np.array(defl) - defl[0]
         fit = lateral_fit.line_fit(-d, force)          # weight pulls the beam towards -z
+        # a few masses read by a quantised sensor can sit on a line to the last digit: the slope's
+        # std is never below what the means' own stds give (sigma_d propagated through k = F / d)
+        x = -d - np.mean(-d)
+        floor = abs(fit["slope"]) * math.sqrt(float(np.sum((x * np.array(sigma)) ** 2))) / float(np.sum(x * x)) \
+            if np.any(x) else 0.0
+        fit["slope_std"] = max(fit["slope_std"], floor)
         full_scale = float(np.max(np.abs(force))) or 1.0
         out = {"stiffness": fit["slope"], "stiffness_std": fit["slope_std"], "r2": fit["r2"],
                "linearity": fit["max_residual"] / full_scale, "masses": masses, "deflection": d.tolist(),
@@ -190,8 +212,11 @@ class CalibrateShuttle(Protocol):
         r = lateral_fit.fit_ringdown(s.time[ring], s.value[ring])
         w, tau = r["omega"], r["tau_c"]
         k_res = mass * (w ** 2 + 1.0 / tau ** 2)
-        # the shuttle's mass is weighed (taken exact here); the fit's covariance gives the rest
+        # the fit's covariance, and the weighed mass: [sample] shuttle_mass_std, else an
+        # analytical balance's 0.1 mg readability (rectangular, GUM 4.3.7)
         k_res_std = mass * math.hypot(2 * w * r.get("omega_std", 0.0), 2 * r["tau_c_std"] / tau ** 3)
+        mass_std = float(sample.get("shuttle_mass_std") or 0.0) or SHUTTLE_BALANCE_READABILITY / math.sqrt(12.0)
+        k_res_std = math.hypot(k_res_std, k_res * mass_std / mass)
         held = (s.time >= ev["force"].time) & (s.time <= ev["force-end"].time)
         rf = lateral_fit.fit_ringdown(s.time[held], s.value[held])
         force = _event_number(ev["force"])
@@ -221,7 +246,9 @@ class CalibrateShuttle(Protocol):
         # the combined value: the resonance method's, its std covering the two methods'
         # disagreement (rectangular, half-width the difference)
         stiffness_std, stiffness_budget = combine([
-            component("resonance fit (ring-down frequency and decay)", "A", k_res, k_res_std, 1.0, "scatter"),
+            component("resonance (ring-down fit and the weighed shuttle mass)", "A", k_res, k_res_std, 1.0,
+                      "scatter; [sample] shuttle_mass_std" if sample.get("shuttle_mass_std")
+                      else "scatter; a 0.1 mg balance's readability"),
             component("disagreement of the resonance and known-force methods", "B", k_force - k_res,
                       abs(k_force - k_res) / math.sqrt(3.0), 1.0, "the known-force method")])
         out = {"stiffness_resonance": k_res, "stiffness_resonance_std": k_res_std,
