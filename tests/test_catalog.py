@@ -98,7 +98,7 @@ def test_index_is_incremental_and_queries_use_units(runs, tmp_path, capsys):
     where = "protocol = pull-off and sample.liquid = water and pull_off_force_mean > 250 uN"
     assert main(["catalog", "query", "--db", str(d), "--where", where]) == 0
     text = capsys.readouterr().out
-    assert "a.h5" in text and "pull_off_force_mean 0.0003 N" in text and "b.h5" not in text
+    assert "a.h5" in text and "pull_off_force_mean 300 uN" in text and "b.h5" not in text
     assert main(["catalog", "query", "--db", str(d), "--protocol", "pull-off", "--status", "completed",
                  "--sample", "liquid=water", "--csv"]) == 0
     header = capsys.readouterr().out.splitlines()[0]

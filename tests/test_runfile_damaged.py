@@ -302,7 +302,10 @@ def test_info_escapes_control_characters(tmp_path, run_cli):
 
 def test_ctrl_c_during_a_swmr_read_ends_it_and_its_child(files):
     """Ctrl-C reaches a reader waiting on the SWMR child (it waits in Python, not in HDF5)."""
-    script = ("import sys, time\n"
+    # a shell's background job starts with SIGINT ignored, and Python then keeps it ignored:
+    # the reader restores Ctrl-C's KeyboardInterrupt as a terminal gives it
+    script = ("import signal, sys, time\n"
+              "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
               "from capillab.analysis import runfile\n"
               "runfile._CHILD = 'import os, time\\nprint(os.getpid(), flush=True)\\ntime.sleep(60)\\n'\n"
               "import subprocess\n"
