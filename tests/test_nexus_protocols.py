@@ -129,7 +129,8 @@ def test_the_report_figure_has_the_model_curve_and_error_bars(run_files, name):
 
     run = read_run(run_files[name][0])
     key, how = HEADLINE_FIGURES[name]
-    figs = figures_for(run, run.results, protocols.load(name).NEXUS_PLOT)
+    views = protocols.load(name).VIEWS
+    figs = figures_for(run, run.results, views.nexus_plot, views.figures)
     assert key in figs, (name, list(figs))
     axes = figs[key].axes
     curves = [ln for ax in axes for ln in ax.get_lines()
