@@ -150,6 +150,9 @@ LIGHT: dict[str, dict] = {
     "shock-absorber": {"cycles": 1},
     "contact-angle-hysteresis": {"images": 3},
     "gripper-feeding": {"dips": 1, "images": 3},
+    # the column has settled well before 0.9 s in every drawn tube (same z as the default 1.5 s
+    # over seeds 1-5), and its fit costs in proportion to the record
+    "capillary-rise": {"max_duration": 0.9},
 }
 
 
