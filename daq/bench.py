@@ -48,6 +48,25 @@ class BenchConfig:
     def instrument_for(self, role: str) -> str | None:
         return self.roles.get(role, role if role in self.instruments else None)
 
+    def ratings_of(self, name: str) -> dict:
+        """What instrument ``name`` can do, from its config and its driver's model tables
+        (``DriverSpec.ratings``), nothing opened: ``{key: (value, source)}``."""
+        spec = self.specs.get(name)
+        if spec is None or spec.ratings is None:
+            return {}
+        return spec.ratings(self.instruments[name], self.ratings_of)
+
+    def rating(self, role: str, key: str) -> tuple[float, str] | None:
+        """The rating ``key`` of the instrument in ``role``, its source naming the instrument
+        and driver; None when the bench has no such instrument or its driver does not know."""
+        name = self.instrument_for(role)
+        if name is None:
+            return None
+        found = self.ratings_of(name).get(key)
+        if found is None:
+            return None
+        return found[0], f"{name} ({self.specs[name].name}): {found[1]}"
+
 
 def _suggest(word: str, known) -> str:
     near = difflib.get_close_matches(str(word), list(known), n=1)

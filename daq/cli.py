@@ -109,6 +109,9 @@ def cmd_protocols(args) -> int:
             default = "(from the bench)" if spec.default is None else spec.default
             unit = f" {spec.unit}" if spec.unit and spec.default is not None else ""
             print(f"    {key:<20} {str(default) + unit:<22} {spec.help}")
+            if spec.describe_bound():
+                print(textwrap.fill(f"bound: {spec.describe_bound()}", width=96, initial_indent=" " * 48,
+                                    subsequent_indent=" " * 50))
         print()
     return 0
 

@@ -1,11 +1,14 @@
-"""Fault drills: run a protocol on the simulated bench with a fault armed on one instrument,
-and measure how the rest of the system met it (issue 11): the outcome, how long after the
-fault fired the run noticed it, and how far the stage went past the last position seen before
-the fault. The test matrix and ``benchmarks/faults.py`` (docs/faults.md) both use it; an
-operator can rehearse with it too."""
+"""Fault drills: run a protocol on the simulated bench with faults armed on its instruments,
+and measure how the rest of the system met them: the outcome, how long after the first fault
+fired the run noticed it, and how far the stage went past the last position seen before the
+fault. The test matrix and ``benchmarks/faults.py`` (docs/faults.md) both use it; an operator
+can rehearse with it too.
+
+A drill's faults are one spec (``"truncate@after=1.6s:POS"``), a list of specs on the same
+instrument (a double fault: ``["truncate@after=1.6s:POS", "stall@after=1.62s"]``), and
+optionally specs on other instruments (``others``)."""
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from capillab import clock
@@ -26,6 +29,7 @@ class Drill:
     samples_before: int            # samples of the first stream recorded before the fault
     run_file: str
     bench: object = None
+    stage: str | None = None       # the instrument whose axis ``travel`` measures
 
     @property
     def detection(self) -> float | None:
@@ -34,32 +38,67 @@ class Drill:
         return self.noticed - self.fired
 
 
-def drill(protocol: str, instrument: str, spec: str, overrides: dict, out_dir: str) -> Drill:
+def _axis_of(bench, name: str):
+    """The simulated axis behind instrument ``name`` (a served PI or SMC100 controller), or None."""
+    from capillab.simulators.kinematics import Axis
+
+    target = bench.fault_targets().get(name)
+    axis = getattr(getattr(target, "instrument", None), "axis", None)
+    return axis if isinstance(axis, Axis) else None
+
+
+def motion_stream(proto_cls, bench, instrument: str) -> tuple[str, str] | None:
+    """(position stream, stage instrument) of the run: the stream a protocol records from a
+    role whose instrument is a simulated stage, preferring the faulted instrument's own."""
+    roles = bench.config.get("roles") or {}
+    found = []
+    for stream, role in getattr(proto_cls, "SOURCES", {}).items():
+        name = roles.get(role)
+        if name and _axis_of(bench, name) is not None:
+            found.append((stream, name))
+    for stream, name in found:
+        if name == instrument:
+            return stream, name
+    return found[0] if found else None
+
+
+def _travel(bench, run, fired: float, t0: float, where: tuple[str, str] | None) -> float | None:
+    """How far the stage platform is, at the end, from its last position recorded before the
+    fault fired (m)."""
+    if where is None or fired is None or where[0] not in run.streams:
+        return None
+    stream, name = where
+    pos = run.streams[stream]
+    seen = pos.value[pos.time < fired - t0]
+    axis = _axis_of(bench, name)
+    # nothing recorded before the fault (it hit the first reading): where the axis was then
+    last = seen[-1] if len(seen) else axis.position(fired)
+    # the bench's own clock: the simulated one ends with the run, and still tells its time
+    now = bench.clock.now() if bench.clock is not None else clock.now()
+    return abs(axis.position(now) - last)
+
+
+def drill(protocol: str, instrument: str, spec, overrides: dict, out_dir: str,
+          others: dict | None = None) -> Drill:
+    """Run ``protocol`` on its simulated bench with ``spec`` (one spec or a list) armed on
+    ``instrument`` and ``others`` (instrument -> spec or list) on the rest."""
     from capillab.analysis.runfile import read_run
 
+    faults = {**(others or {}), instrument: spec}
     req = RunRequest(protocol, sim=True, overrides=overrides, out_dir=out_dir,
-                     faults={instrument: spec}, analyze=False)
+                     faults=faults, analyze=False)
     prepared = prepare(req)
     bench = prepared.sim_bench
     outcome = execute(prepared)
-    inj = bench.faults[instrument]
-    fired = min((e.t for e in inj.fired), default=None)
+    fired = min((e.t for inj in bench.faults.values() for e in inj.fired), default=None)
     run = read_run(outcome.run_file)
     t0 = float(run.attrs["clock_origin_monotonic"])
     times = [e.time for e in run.events if e.kind in ("fault", "interlock")]
     noticed = t0 + min(times) if times else None
     first = next(iter(run.streams.values()), None)
     before = 0 if first is None or fired is None else int((first.time < fired - t0).sum())
-    travel = None
-    from capillab.simulators.world import PullOffWorld
-
-    if isinstance(bench.world, PullOffWorld) and "stage_position" in run.streams and fired is not None:
-        stage = bench.world.stage
-        pos = run.streams["stage_position"]
-        seen = pos.value[pos.time < fired - t0]
-        last = seen[-1] if len(seen) else (pos.value[0] if len(pos.value) else math.nan)
-        # the bench's own clock: the simulated one ends with the run, and still tells its time
-        now = bench.clock.now() if bench.clock is not None else clock.now()
-        travel = abs(stage.position(now) - last)
-    return Drill(protocol, instrument, spec, outcome.status, outcome.reason, fired, noticed,
-                 travel, before, str(outcome.run_file), bench)
+    where = motion_stream(prepared.proto_cls, bench, instrument)
+    travel = _travel(bench, run, fired, t0, where)
+    text = spec if isinstance(spec, str) else " + ".join(spec)
+    return Drill(protocol, instrument, text, outcome.status, outcome.reason, fired, noticed,
+                 travel, before, str(outcome.run_file), bench, where[1] if where else None)

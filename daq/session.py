@@ -83,7 +83,7 @@ def check_bench_file(path: str) -> BenchConfig:
 def prepare(request: RunRequest) -> Prepared:
     """Check the whole request; raise ConfigError listing every problem found."""
     from .interlocks import Interlocks
-    from .settings import load_toml, resolve_settings
+    from .settings import load_toml, rated_problems, resolve_settings
 
     if request.sim and request.bench_file:
         raise ConfigError("--sim and --bench: give one (the simulated bench, or a bench file)")
@@ -113,6 +113,10 @@ def prepare(request: RunRequest) -> Prepared:
     try:
         bench = check_bench(raw)
         settings = resolve_settings(proto_cls.SETTINGS, bench.protocol, file_settings, request.overrides)
+        rated = rated_problems(proto_cls.SETTINGS, settings, {**proto_cls.ROLES, **proto_cls.OPTIONAL_ROLES},
+                               bench.rating)
+        if rated:
+            raise ConfigError(*rated)
         protocol = proto_cls(settings)
         check_roles(bench, proto_cls.ROLES, proto_cls.OPTIONAL_ROLES)
         interlocks = Interlocks()

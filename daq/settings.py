@@ -34,9 +34,37 @@ class Setting:
     le: float | None = None
     choices: tuple | None = None
     each: str | None = None
+    #: why the upper bound ``le``/``lt`` is what it is (shown by ``capillab protocols NAME``)
+    why: str = ""
+    #: the role whose instrument's rating bounds this setting (``"stage"``: its maximum
+    #: velocity for a speed; ``"force"``: its sensor's rating for a force); None: the role
+    #: implied by the unit (see ``RATED_UNITS``), "" for none
+    rated_by: str | None = None
 
     def bounds(self) -> dict:
         return {"gt": self.gt, "ge": self.ge, "lt": self.lt, "le": self.le}
+
+    def upper(self) -> tuple[float, str] | None:
+        """The sane upper bound that applies when the setting states none: by its kind and unit
+        (``UNIT_LIMITS``, ``COUNT_LIMIT``), with its reason; None when it has its own."""
+        if self.le is not None or self.lt is not None or self.choices or self.kind in (bool,):
+            return None
+        if self.kind is int:
+            return COUNT_LIMIT
+        unit = self.each if self.kind is str else self.unit
+        if self.kind is str and unit is None:
+            return None
+        return UNIT_LIMITS.get(unit, UNIT_LIMITS[""])
+
+    def describe_bound(self) -> str:
+        """The upper bound and its reason, in words ("<= 10000: a longer series ...")."""
+        unit = f" {self.each if self.each is not None else self.unit}".rstrip()
+        if self.le is not None or self.lt is not None:
+            sym, b = ("<=", self.le) if self.le is not None else ("<", self.lt)
+            text = f"{sym} {b:g}{unit}"
+            return f"{text}: {self.why}" if self.why else text
+        sane = self.upper()
+        return f"<= {sane[0]:g}{unit}: {sane[1]}" if sane else ""
 
     def describe_range(self) -> str:
         """The allowed values in words (for ``capillab protocols``), "" when unconstrained."""
@@ -46,6 +74,67 @@ class Setting:
         parts = [f"{sym} {b:g}" for b, sym in ((self.gt, ">"), (self.ge, ">="), (self.lt, "<"),
                                                (self.le, "<=")) if b is not None]
         return " and ".join(parts) + u if parts else ""
+
+
+#: an integer setting is a count (cycles, samples, images, steps): beyond this it is a typing
+#: slip, and the plan, the memory and the run file all grow with it
+COUNT_LIMIT = (100_000, "a larger count is a typing slip: plan, memory and run file grow with it")
+
+#: the sane upper bound of a setting by its SI unit, with the reason, when the setting states
+#: none of its own; a rated setting (``RATED_UNITS``) is bounded again by its instrument
+UNIT_LIMITS = {
+    "s": (86_400.0, "longer than a day is a unit slip; a longer study is a campaign of runs"),
+    "m": (0.1, "beyond any stage's travel here (the stage's limits bound positions once open)"),
+    "m/s": (0.1, "faster than any stage here; also the stage's maximum velocity (driver table "
+                 "or bench file)"),
+    "N": (10.0, "beyond any force measured here; also the force sensor's rating"),
+    "Hz": (20e6, "the 33500B's sine maximum, beyond any input or source here"),
+    "V": (20.0, "the +-10 V inputs and 20 Vpp generators of these benches"),
+    "K": (400.0, "a bridge bench runs near room temperature (water boils at 373 K)"),
+    "kg": (1.0, "the proof masses here are milligrams to grams"),
+    "N/m": (1e6, "stiffer than any beam, flexure or meniscus measured here"),
+    "Pa": (1e5, "one atmosphere; a levitator's pressure amplitude is far below"),
+    "m^3/s": (1e-3, "60 L/min, beyond the flow controllers here"),
+    "": (1e6, "a plain factor this large is a typing slip"),
+}
+
+#: unit -> (the role whose instrument rates a setting in that unit, the rating's key)
+RATED_UNITS = {"m/s": ("stage", "velocity"), "N": ("force", "force")}
+
+
+def _check_upper(where: str, spec: Setting, number: float, unit: str, text: str | None = None) -> None:
+    """The sane upper bound of ``spec`` (``Setting.upper``): a ConfigError naming it and why."""
+    sane = spec.upper()
+    if sane is not None and number > sane[0]:
+        u = f" {unit}" if unit else ""
+        got = text if text is not None else f"{number:g}{u}"
+        raise ConfigError(f"{where}: must be <= {sane[0]:g}{u}, got {got} ({sane[1]})")
+
+
+_RATED_WHAT = {"velocity": "the maximum velocity", "force": "the force rating"}
+
+
+def rated_problems(schema: dict[str, Setting], settings: dict, roles, rating) -> list[str]:
+    """The settings beyond what the instrument they drive can do: a speed beyond its stage's
+    maximum velocity, a force beyond its sensor's rating (``RATED_UNITS``, or the setting's
+    ``rated_by`` role, several comma-separated: the smallest). ``rating(role, key)`` gives
+    ``(value, source)`` or None (bench.BenchConfig.rating); ``roles`` are the protocol's.
+    One line each, naming the key, the value and the bound."""
+    problems = []
+    for key, spec in schema.items():
+        value = settings.get(key)
+        if spec.unit not in RATED_UNITS or spec.rated_by == "" or not isinstance(value, float):
+            continue
+        role, what = RATED_UNITS[spec.unit]
+        wanted = spec.rated_by.split(",") if spec.rated_by else [role]
+        found = [r for r in (rating(name, what) for name in wanted if name in roles) if r is not None]
+        if not found:
+            continue
+        bound, source = min(found)
+        if value > bound:
+            problems.append(f"settings.{key}: must be <= {bound:g} {spec.unit}, got {value:g} "
+                            f"{spec.unit} ({_RATED_WHAT[what]} of {source})")
+    return problems
 
 
 def _check_elements(name: str, spec: Setting, text: str) -> None:
@@ -73,6 +162,7 @@ def _check_elements(name: str, spec: Setting, text: str) -> None:
         reason = check_range(value, spec.each, **spec.bounds())
         if reason:
             raise ConfigError(f"{name}: {item.strip()!r} {reason}")
+        _check_upper(name, spec, value, spec.each, repr(item.strip()))
 
 
 def parse_setting(name: str, spec: Setting, value, path: str | None = None):
@@ -106,7 +196,10 @@ def parse_setting(name: str, spec: Setting, value, path: str | None = None):
         raise ConfigError(f"{where}: {exc}") from None
     reason = check_range(number, spec.unit, **spec.bounds())
     if reason:
+        if spec.why and "<" in reason:
+            reason += f" ({spec.why})"
         raise ConfigError(f"{where}: {reason}")
+    _check_upper(where, spec, number, spec.unit)
     if spec.choices is not None and number not in spec.choices:
         raise ConfigError(f"{where}: must be one of {', '.join(map(str, spec.choices))}, got {number!r}")
     return number

@@ -209,6 +209,11 @@ def _specs():
         #: [displacement_sensor] scale (with scale_std) replaces ``scale``
         calibration_file: str | None = None
 
+    def fts_ratings(c, ratings_of):
+        if c.force_range is not None:
+            return {"force": (c.force_range, "the bench file's force_range")}
+        return {"force": (ASSUMPTIONS["range"][0], ASSUMPTIONS["range"][2])}
+
     def build_fts(c, name, deps, env):
         resonance, zeta, stds, calibration = c.resonance, c.damping_ratio, {}, ""
         sensitivity = c.sensitivity
@@ -245,6 +250,7 @@ def _specs():
 
     fts = DriverSpec("ft-s270", FTS270Config, build_fts,
                      (ForceSensor, ChannelForceSensor, RatedForceSensor, Tareable), depends_on=("input",),
+                     ratings=fts_ratings,
                      description="FemtoTools FT-S270 capacitive force sensor on a voltage input")
     lc = DriverSpec("lc-2440", AnalogDisplacementConfig, build_disp("Keyence LC-2440"),
                     (DisplacementSensor, ChannelDisplacementSensor), depends_on=("input",),

@@ -61,6 +61,15 @@ def _spec():
         calibration: str = ""
         calibration_file: str | None = None
 
+    def ratings(c, ratings_of):
+        """The largest force the beam shows: its stiffness times its sensor's range (unknown
+        when the stiffness comes from a calibration file, read only when it opens)."""
+        sensor_range = ratings_of(c.sensor).get("range")
+        if c.stiffness is None or sensor_range is None:
+            return {}
+        return {"force": (c.stiffness * sensor_range[0],
+                          f"the beam's {c.stiffness:g} N/m times {sensor_range[1]}")}
+
     def build(c, name, deps, env):
         stiffness, std, calibration = c.stiffness, c.stiffness_std, c.calibration
         if c.calibration_file:
@@ -75,7 +84,7 @@ def _spec():
                                      stiffness_std=std, calibration=calibration)
 
     return DriverSpec("cantilever", CantileverConfig, build, (ForceSensor, BeamForceSensor, Tareable),
-                      depends_on=("sensor",),
+                      depends_on=("sensor",), ratings=ratings,
                       description="cantilever beam read by a displacement sensor: F = k x deflection")
 
 

@@ -675,6 +675,9 @@ def _spec(variant: str):
         #: LK-G5000 head expansion units (each adds about 750 ms to R0)
         head_expansion_units: int = Field(0, ge=0, le=16)
 
+    def ratings(config, ratings_of):
+        return {"range": (1e-3, "the LK-G10 head's +-1 mm measuring range (Keyence LK-G manual)")}
+
     def build(config, name, deps, env):
         transport = open_transport(config.url, name=name, timeout=config.timeout)
         query = parse_qs(urlparse(config.url).query)
@@ -691,7 +694,7 @@ def _spec(variant: str):
             raise
 
     return DriverSpec(f"keyence-{variant}", KeyenceConfig, build, (DisplacementSensor, StoredAcquisition),
-                      simulator=f"keyence-{variant}",
+                      simulator=f"keyence-{variant}", ratings=ratings,
                       description=f"Keyence {variant.upper()} controller with an LK-G10 head (RS-232)")
 
 

@@ -231,6 +231,13 @@ def _spec():
         address: int = 1
         unit_scale: float = ASSUMPTIONS["unit_scale"]
         home_timeout: Q("s", gt=0, le=600) = ASSUMPTIONS["home_timeout"]
+        #: the stage's maximum velocity (its data sheet); bounds speed settings before it opens
+        max_velocity: Q("m/s", gt=0, le=1.0) | None = None
+
+    def ratings(config, ratings_of):
+        if config.max_velocity is None:
+            return {}
+        return {"velocity": (config.max_velocity, "the bench file's max_velocity")}
 
     def build(config, name, deps, env):
         transport = open_transport(config.url, name=name, timeout=config.timeout)
@@ -242,7 +249,7 @@ def _spec():
             raise
 
     return DriverSpec("newport-smc100", SMC100Config, build, (Positioner, Referenceable, Stoppable),
-                      simulator="newport-smc100", stop_rank=STOP_STAGE,
+                      simulator="newport-smc100", stop_rank=STOP_STAGE, ratings=ratings,
                       description="Newport SMC100CC/PP single-axis controller (RS-232, ASCII)")
 
 

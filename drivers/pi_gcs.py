@@ -79,6 +79,13 @@ ASSUMPTIONS = {
                     "wave generator runs",
 }
 
+#: the fastest closed-loop velocity of the stage a controller model usually drives, m/s, with
+#: its source; a bench file's ``max_velocity`` replaces it (another stage on the controller)
+MAX_VELOCITY = {
+    "C-863": (25e-3, "the M-126.PD1's 25 mm/s (PI M-126 data sheet figure, not confirmed in public "
+                     "material; max_velocity in the bench file overrides it)"),
+}
+
 _FLOAT = NUMBER
 
 
@@ -337,7 +344,7 @@ class PIGCS2:
             raise LimitError(self.name, f"target {position:.9g} m outside the soft limits "
                              f"[{lo:.9g}, {hi:.9g}] m of axis {axis}", f"MOV {axis} ...")
         if axis == self.axis:
-            self.envelope.moving()
+            self.envelope.moving(position)
         self.send(f"MOV {axis} {position / self.scale:.7f}")
 
     def move_by(self, distance: float, axis=None) -> None:
@@ -349,7 +356,7 @@ class PIGCS2:
             raise LimitError(self.name, f"relative move to {target:.9g} m leaves the soft limits "
                              f"[{lo:.9g}, {hi:.9g}] m", f"MVR {axis} ...")
         if axis == self.axis:
-            self.envelope.moving()
+            self.envelope.moving(target)
         self.send(f"MVR {axis} {distance / self.scale:.7f}")
 
     def position(self, axis=None) -> float:
@@ -371,7 +378,7 @@ class PIGCS2:
     def on_target(self, axis=None) -> bool:
         on = self._flag("ONT?", axis)
         if on and (axis is None or str(axis) == self.axis):
-            self.envelope.still(self._velocity)
+            self.envelope.still(self._velocity, on_target=True)
         return on
 
     def wait_on_target(self, axis=None, timeout: float = 60.0, poll: float = 0.01) -> None:
@@ -395,6 +402,8 @@ class PIGCS2:
     def halt(self, axis=None) -> None:
         """``HLT``: decelerate the axis to a stop (sets error 10, which is read and cleared)."""
         self._clear_stop_error()
+        if axis is None or str(axis) == self.axis:
+            self.envelope.moving(None)     # braking: where it ends is not the old target
         raw = self._frame(f"HLT {self.axis if axis is None else axis}")
         self.t.check_quiet(raw)
         self.t.write(raw)
@@ -559,6 +568,13 @@ def _spec():
         servo_cycle: Q("s", gt=0) | None = None
         stop_settle: Q("s", gt=0, le=10) = 0.5
         following_error: Q("m", gt=0, le=1e-3) = FOLLOWING_ERROR
+        #: the stage's maximum velocity (default: the model table MAX_VELOCITY)
+        max_velocity: Q("m/s", gt=0, le=1.0) | None = None
+
+    def ratings(config, ratings_of):
+        if config.max_velocity is not None:
+            return {"velocity": (config.max_velocity, "the bench file's max_velocity")}
+        return {"velocity": MAX_VELOCITY[config.model]} if config.model in MAX_VELOCITY else {}
 
     def build(config, name, deps, env):
         transport = open_transport(config.url, name=name, timeout=config.timeout)
@@ -573,7 +589,7 @@ def _spec():
 
     return DriverSpec("pi-gcs2", PIGCS2Config, build,
                       (Positioner, Referenceable, Servoed, Stoppable, EmergencyStoppable, TravelLimited),
-                      simulator="pi-c863", stop_rank=STOP_STAGE,
+                      simulator="pi-c863", stop_rank=STOP_STAGE, ratings=ratings,
                       description="PI GCS 2.0 controller (C-863 Mercury, E-709/E-712/E-727)")
 
 

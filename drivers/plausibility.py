@@ -17,10 +17,16 @@ external byte proxy, issue 24), a reply from another axis or another query. It i
 ProtocolError naming the instrument, the command and the reply, and it is never remembered as
 the last good position, so it cannot extend a segment (protocols/motion.py BoundedMove).
 
+A controller that reports a move on target (PI ``ONT?`` true) has settled the axis at the
+target it was given: that target becomes the baseline, so the first reading after a move that
+was only polled on target (no position read on the way, the reading a protocol starts its
+approach from) is checked too (within the following error, an assumption: PI's settling
+window, C-863 parameter 0x36, is set by the user).
+
 What the envelope does not know it does not check: before any velocity was commanded on this
-connection, after a reference move (its speed is the controller's own), while a wave generator
-drives the axis, the next reading is taken as the new baseline. Those are stated in the
-drivers' ASSUMPTIONS tables.
+connection, after a reference move (its speed is the controller's own) until a move is on
+target, after a halt, while a wave generator drives the axis, the next reading is taken as
+the new baseline. Those are stated in the drivers' ASSUMPTIONS tables.
 """
 from __future__ import annotations
 
@@ -44,6 +50,7 @@ class MotionEnvelope:
         self.velocity: float | None = None       # the fastest commanded since the axis was still
         self.at_rest = True                      # no move commanded since it was known still
         self._last: tuple[float, float] | None = None    # (position m, clock time its query was sent)
+        self.target: float | None = None         # the target of the move commanded last, m
 
     def reset(self) -> None:
         """Nothing is known: the next reading is the new baseline (after a reference move, a
@@ -58,16 +65,22 @@ class MotionEnvelope:
         else:
             self.velocity = max(self.velocity, velocity)
 
-    def moving(self) -> None:
-        """A move was commanded."""
+    def moving(self, target: float | None = None) -> None:
+        """A move was commanded (to ``target``, m, when the driver knows it)."""
         self.at_rest = False
+        self.target = target
 
-    def still(self, velocity: float | None = None) -> None:
+    def still(self, velocity: float | None = None, on_target: bool = False) -> None:
         """The axis is known at rest (on target, stop confirmed): the bound drops back to the
-        velocity in force now."""
+        velocity in force now. ``on_target``: the controller says the move's target is reached,
+        so the target is the new baseline; a stop leaves the axis where it braked (unknown)."""
         self.at_rest = True
         if velocity is not None:
             self.velocity = velocity
+        if on_target and self.target is not None:
+            self._last = (self.target, clock.now())
+        elif not on_target:
+            self.target = None
 
     def allowed(self, t_reply: float) -> float | None:
         """The largest travel from the last good reading a reply arriving at ``t_reply`` may

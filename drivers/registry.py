@@ -47,6 +47,12 @@ class DriverSpec:
     ``build(config, name, deps, env)`` returns the connected instrument; ``deps`` maps the
     config fields listed in ``depends_on`` to the already opened instruments they name, and
     ``env`` carries what only the application knows (``in_process`` simulated instruments).
+
+    ``ratings(config, ratings_of)``, when given, returns what the instrument can do, read from
+    its config and model tables without opening it: ``{"velocity": (m/s, source)}`` for a
+    stage, ``{"force": (N, source)}`` for a force sensor, ``{"range": (m, source)}`` for a
+    displacement sensor; ``ratings_of(name)`` gives another instrument's (a dependency's).
+    Protocol settings are bounded by them before anything opens (daq/settings.py).
     """
 
     name: str
@@ -59,6 +65,7 @@ class DriverSpec:
     stop_rank: int | None = None
     in_process: bool = False
     extra: dict = field(default_factory=dict)
+    ratings: Callable[..., dict] | None = None
 
 
 REGISTRY: dict[str, str] = {

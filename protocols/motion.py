@@ -140,6 +140,24 @@ def stopped_position(ctx, stage: Positioner, timeout: float = 2.0, poll: float =
         last = p
 
 
+def rest_position(ctx, stage: Positioner, poll: float = 0.01, tolerance: float = 1e-6) -> float:
+    """The position of an axis that is at rest (before a move starts): two readings ``poll`` s
+    apart that agree within ``tolerance``. Readings that disagree are a RunFailed naming the
+    stage and both values: one of them is corrupted (a reply cut short still parses), and the
+    first segment of a move must not be placed from it."""
+    from capillab.daq.errors import RunFailed
+
+    with ctx.reading("stage"):
+        first = stage.position()
+    clock.sleep(poll)
+    with ctx.reading("stage"):
+        second = stage.position()
+    if abs(second - first) > tolerance:
+        raise RunFailed(f"{ctx.instruments.describe('stage')}: position readings at rest disagree "
+                        f"({first:.9g} m, then {second:.9g} m {poll:g} s later): one cannot be true")
+    return second
+
+
 def approach_until(ctx, stage: Positioner, target: float, velocity: float, blind: float, crossed,
                    streams: tuple[str, ...], position_stream: str | None = "stage_position",
                    timeout: float | None = None):
@@ -154,8 +172,10 @@ def approach_until(ctx, stage: Positioner, target: float, velocity: float, blind
     returned, or ``(None, position)`` when the target was reached without a crossing."""
     from capillab.daq.errors import RunFailed
 
-    with ctx.reading("stage"):
-        start = stage.position()
+    # the axis is at rest: two agreeing readings, so that one corrupted but parseable reply
+    # (a position cut short) cannot place the first segment, which is commanded before any
+    # reading could be compared with the motion
+    start = rest_position(ctx, stage)
     if timeout is None:
         timeout = 2 * abs(target - start) / velocity + 5.0
     end = clock.now() + timeout

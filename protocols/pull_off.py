@@ -42,7 +42,8 @@ class PullOff(Protocol):
     OPTIONAL_ROLES = {"camera": (Camera,)}
     SOURCES = {"force": "force", "deflection": "force", "stage_position": "stage"}
     SETTINGS = {
-        "cycles": Setting(3, kind=int, ge=1, help="approach/retract cycles"),
+        "cycles": Setting(3, kind=int, ge=1, le=10_000, help="approach/retract cycles",
+                          why="about a day of cycles; a longer series is a campaign of runs"),
         "approach_start": Setting(None, "m", help="stage position to start each approach from"),
         "approach_limit": Setting(None, "m", help="the stage never goes below this position"),
         "approach_speed": Setting(200e-6, "m/s", gt=0, help="approach speed"),
