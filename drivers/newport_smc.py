@@ -26,6 +26,14 @@ ASSUMPTIONS (not settled by the public material; override by config where it say
 | ready states | 32-38 READY (also READY T) | the TS state table (0A-11 NOT REFERENCED, 14 CONFIGURATION, 1E/1F HOMING, 28 MOVING, 3C-3F DISABLE, 46/47 JOGGING/TRACKING) |
 | error letter after a refused PA | any letter | PA beyond the software limits: C or G depending on the firmware; the driver checks limits before sending |
 | home timeout | 60 s | stage dependent |
+| stop settle | 0.5 s | ST decelerates at the configured acceleration (sec. 6.5 ST); a stop whose TS still reads MOVING after this is not confirmed |
+| following error | 5 um (``following_error``) | the allowance of the position plausibility check (drivers/plausibility.py); the SMC100's own following-error limit (FE) trips far beyond |
+| PA while MOVING | accepted, the new target replaces the old | how segmented moves (protocols/motion.py BoundedMove) extend a segment; a controller that refuses it latches error M, which the driver reports |
+
+Every query first checks that nothing unasked waits on the link (a duplicated or late reply
+is a StaleReply, Transport.check_quiet). A position reading is checked against the commanded
+motion since the last good one (drivers/plausibility.py MotionEnvelope): ``VA`` sets the
+velocity bound, ``PA`` the target, READY the axis at rest on it.
 """
 from __future__ import annotations
 
@@ -42,11 +50,13 @@ from .errors import (
     LimitError,
     ProtocolError,
 )
+from .plausibility import FOLLOWING_ERROR, MotionEnvelope
 
 ASSUMPTIONS = {
     "unit_scale": 1e-3,
     "baudrate": 57600,
     "home_timeout": 60.0,
+    "stop_settle": 0.5,
 }
 
 #: TE error letters (manual sec. 6.5, TE / TB)
@@ -89,7 +99,8 @@ class SMC100:
 
     def __init__(self, transport, address: int = 1, name: str = "smc100",
                  unit_scale: float = ASSUMPTIONS["unit_scale"], home_timeout: float = ASSUMPTIONS["home_timeout"],
-                 read_limits: bool = True):
+                 read_limits: bool = True, stop_settle: float = ASSUMPTIONS["stop_settle"],
+                 following_error: float = FOLLOWING_ERROR):
         if not 1 <= int(address) <= 31:
             raise ValueError(f"{name}: SMC100 address must be 1..31, got {address}")
         self.t = transport
@@ -97,6 +108,9 @@ class SMC100:
         self.name = name
         self.scale = float(unit_scale)
         self.home_timeout = float(home_timeout)
+        self.stop_settle = float(stop_settle)
+        self.envelope = MotionEnvelope(name, following_error)
+        self._velocity: float | None = None
         self._limits = (-math.inf, math.inf)
         if read_limits:
             self._limits = (self._query_float("SL?"), self._query_float("SR?"))
@@ -112,6 +126,7 @@ class SMC100:
 
     def _ask(self, command: str) -> str:
         frame = self._frame(command)
+        self.t.check_quiet(frame)
         self.t.write(frame)
         raw = self.t.read_until(b"\r\n")
         text = raw.decode("latin-1").rstrip("\r\n")
@@ -162,7 +177,9 @@ class SMC100:
         return self._checked_state() not in NOT_REFERENCED
 
     def reference(self) -> None:
-        """OR (home search), then wait for READY from HOMING."""
+        """OR (home search), then wait for READY from HOMING. The home search's speed is the
+        controller's own: the next position is a new baseline for the plausibility check."""
+        self.envelope.reset()
         self.send("OR")
         end = clock.now() + self.home_timeout
         while True:
@@ -187,32 +204,61 @@ class SMC100:
         if not math.isfinite(position) or not lo - 1e-12 <= position <= hi + 1e-12:
             raise LimitError(self.name, f"target {position:.7g} m outside the software limits "
                              f"[{lo:.7g}, {hi:.7g}] m", f"PA{position / self.scale:.6f}")
+        self.envelope.moving(position)
         self.send(f"PA{position / self.scale:.6f}")
 
     def position(self) -> float:
-        return self._query_float("TP")
+        """TP in m, checked against the commanded motion since the last good reading
+        (drivers/plausibility.py): one that cannot be true is a ProtocolError naming the
+        command and the reply, and is not remembered."""
+        t_query = clock.now()
+        value = self._query_float("TP")
+        return self.envelope.check(value, t_query, clock.now(), self._frame("TP"),
+                                   f"{self.address}TP{value / self.scale:g}")
 
     def on_target(self) -> bool:
         state = self._checked_state()
         if state in NOT_REFERENCED:
             raise InstrumentError(self.name, f"axis not referenced (state {state})", self._frame("TS"))
+        if state in READY:
+            self.envelope.still(self._velocity, on_target=True)
         return state in READY
 
     def set_velocity(self, velocity: float) -> None:
         if not (math.isfinite(velocity) and velocity > 0):
             raise LimitError(self.name, f"velocity must be positive, got {velocity}", "VA")
         self.send(f"VA{velocity / self.scale:.6f}")
+        self._velocity = float(velocity)
+        self.envelope.commanded_velocity(self._velocity)
 
     def halt(self) -> None:
+        """ST: decelerate to a stop; where it ends is not the old target."""
+        self.envelope.moving(None)
         self.send("ST")
 
     # --- Stoppable ----------------------------------------------------------------------
     def stop(self) -> None:
-        """ST without waiting for TE (works in any state; manual sec. 6.5 ST)."""
+        """ST (works in any state; manual sec. 6.5 ST), sent whatever was left on the link,
+        then confirmed: TS no longer reads MOVING or HOMING within ``stop_settle`` s. An
+        unconfirmed stop is an InstrumentError."""
+        raw = self._frame("ST")
+        self.envelope.moving(None)
         try:
-            self.t.write(self._frame("ST"))
+            self.t.flush()              # a stale reply must not answer the confirmation
+            self.t.write(raw)
+            deadline = clock.now() + self.stop_settle
+            while (state := self.status()[1]) in MOVING | HOMING:
+                if clock.now() > deadline:
+                    raise InstrumentError(self.name, f"stop not confirmed: TS still reads state {state} "
+                                          f"{self.stop_settle:g} s after ST", raw, state)
+                clock.sleep(0.01)
+        except InstrumentError as exc:
+            if "stop not confirmed" in str(exc):
+                raise
+            raise InstrumentError(self.name, f"stop not confirmed: {exc}", raw, exc.reply) from exc
         except Exception as exc:             # noqa: BLE001 - the transport's own error
-            raise InstrumentError(self.name, f"stop not sent: {exc}", self._frame("ST")) from exc
+            raise InstrumentError(self.name, f"stop not confirmed: {exc}", raw) from exc
+        self.envelope.still(self._velocity)
 
     def close(self) -> None:
         self.t.close()
@@ -231,6 +277,8 @@ def _spec():
         address: int = 1
         unit_scale: float = ASSUMPTIONS["unit_scale"]
         home_timeout: Q("s", gt=0, le=600) = ASSUMPTIONS["home_timeout"]
+        stop_settle: Q("s", gt=0, le=10) = ASSUMPTIONS["stop_settle"]
+        following_error: Q("m", gt=0, le=1e-3) = FOLLOWING_ERROR
         #: the stage's maximum velocity (its data sheet); bounds speed settings before it opens
         max_velocity: Q("m/s", gt=0, le=1.0) | None = None
 
@@ -243,7 +291,8 @@ def _spec():
         transport = open_transport(config.url, name=name, timeout=config.timeout)
         try:
             return SMC100(transport, address=config.address, name=name, unit_scale=config.unit_scale,
-                          home_timeout=config.home_timeout)
+                          home_timeout=config.home_timeout, stop_settle=config.stop_settle,
+                          following_error=config.following_error)
         except Exception:
             transport.close()
             raise

@@ -87,12 +87,52 @@ def test_on_target_states_and_positioner_errors():
 
 
 def test_velocity_halt_and_stop():
-    """sec. 6.5 VA (mm/s) and ST (stop motion)."""
-    d, t = smc([(b"1VA2.000000\r\n", b""), OK, (b"1ST\r\n", b""), OK, (b"1ST\r\n", b"")])
+    """sec. 6.5 VA (mm/s) and ST (stop motion); the stop is confirmed by TS leaving MOVING (28)
+    for READY from MOVING (33)."""
+    d, t = smc([(b"1VA2.000000\r\n", b""), OK, (b"1ST\r\n", b""), OK, (b"1ST\r\n", b""),
+                (b"1TS\r\n", b"1TS000028\r\n"), (b"1TS\r\n", b"1TS000033\r\n")])
     d.set_velocity(2e-3)
     d.halt()
     d.stop()
     assert t.done()
+
+
+def test_a_stop_still_moving_after_its_settle_time_is_not_confirmed():
+    d, t = smc([(b"1ST\r\n", b"")] + [(b"1TS\r\n", b"1TS000028\r\n")] * 200, stop_settle=0.05)
+    with pytest.raises(InstrumentError, match="stop not confirmed: TS still reads state 28"):
+        d.stop()
+
+
+def test_a_stop_whose_confirmation_never_comes_is_not_confirmed():
+    d, t = smc([(b"1ST\r\n", b""), (b"1TS\r\n", TIMEOUT)])
+    with pytest.raises(InstrumentError, match="stop not confirmed"):
+        d.stop()
+
+
+def test_a_position_that_cannot_be_true_is_refused_and_not_remembered():
+    """At 0.2 mm/s, 5.3329 mm then 5 mm a moment later is 333 um in no time: a ProtocolError
+    naming the controller and TP (drivers/plausibility.py); the next good reading passes."""
+    d, t = smc([(b"1VA0.200000\r\n", b""), OK, (b"1PA4.000000\r\n", b""), OK,
+                (b"1TP\r\n", b"1TP5.3328912\r\n"), (b"1TP\r\n", b"1TP5\r\n"),
+                (b"1TP\r\n", b"1TP5.3327\r\n")])
+    d.set_velocity(0.2e-3)
+    d.move_to(4e-3)
+    assert d.position() == pytest.approx(5.3328912e-3)
+    with pytest.raises(ProtocolError, match="cannot be true") as exc:
+        d.position()
+    assert exc.value.instrument == "smc100" and b"1TP" in exc.value.command
+    assert d.position() == pytest.approx(5.3327e-3)
+    assert t.done()
+
+
+def test_the_first_reading_after_a_move_on_target_is_checked_against_its_target():
+    d, t = smc([(b"1VA1.000000\r\n", b""), OK, (b"1PA5.000000\r\n", b""), OK,
+                (b"1TS\r\n", b"1TS000033\r\n"), (b"1TP\r\n", b"1TP4\r\n")])
+    d.set_velocity(1e-3)
+    d.move_to(5e-3)
+    assert d.on_target()
+    with pytest.raises(ProtocolError, match="cannot be true"):
+        d.position()
 
 
 def test_address_prefix():
@@ -120,3 +160,13 @@ def test_timeout_is_an_instrument_timeout():
     with pytest.raises(InstrumentTimeout):
         d.position()
     assert t.done()
+
+
+def test_a_duplicated_reply_is_a_stale_reply_at_the_next_query():
+    """A TP reply sent twice: the copy waits on the link and must not answer the next TS."""
+    from capillab.drivers.errors import StaleReply
+
+    d, t = smc([(b"1TP\r\n", b"1TP5.0\r\n1TP5.0\r\n")])
+    assert d.position() == pytest.approx(5e-3)
+    with pytest.raises(StaleReply, match="unasked bytes"):
+        d.status()
