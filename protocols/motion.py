@@ -9,6 +9,8 @@ manual MS249E), so the extension is seamless.
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Callable
+from dataclasses import dataclass
 
 from capillab import clock
 from capillab.drivers.errors import InstrumentError
@@ -118,87 +120,130 @@ class BoundedMove:
 
 
 def stopped_position(ctx, stage: Positioner, timeout: float = 2.0, poll: float = 0.01,
-                     tolerance: float = 0.1e-6) -> float:
-    """After a halt: the position once the stop is confirmed (issue 24 item 5), i.e. two
-    readings ``poll`` s apart within ``tolerance``; the stage that keeps moving for ``timeout``
-    s is a RunFailed naming it. A contact position read before the stage is at rest would be
-    short by the braking distance."""
+                     tolerance: float = 0.1e-6, role: str = "stage") -> float:
+    """After a halt: the position once the stop is confirmed, i.e. two readings ``poll`` s
+    apart within ``tolerance``; the stage that keeps moving for ``timeout`` s is a RunFailed
+    naming it. A contact position read before the stage is at rest would be short by the
+    braking distance."""
     from capillab.daq.errors import RunFailed
 
     end = clock.now() + timeout
-    with ctx.reading("stage"):
+    with ctx.reading(role):
         last = stage.position()
     while True:
         clock.sleep(poll)
-        with ctx.reading("stage"):
+        with ctx.reading(role):
             p = stage.position()
         if abs(p - last) <= tolerance:
             return p
         if clock.now() > end:
-            raise RunFailed(f"{ctx.instruments.describe('stage')}: stop not confirmed: still moving "
+            raise RunFailed(f"{ctx.instruments.describe(role)}: stop not confirmed: still moving "
                             f"({p:.7g} m) {timeout:g} s after the halt")
         last = p
 
 
-def rest_position(ctx, stage: Positioner, poll: float = 0.01, tolerance: float = 1e-6) -> float:
+def rest_position(ctx, stage: Positioner, poll: float = 0.01, tolerance: float = 1e-6,
+                  role: str = "stage") -> float:
     """The position of an axis that is at rest (before a move starts): two readings ``poll`` s
     apart that agree within ``tolerance``. Readings that disagree are a RunFailed naming the
     stage and both values: one of them is corrupted (a reply cut short still parses), and the
     first segment of a move must not be placed from it."""
     from capillab.daq.errors import RunFailed
 
-    with ctx.reading("stage"):
+    with ctx.reading(role):
         first = stage.position()
     clock.sleep(poll)
-    with ctx.reading("stage"):
+    with ctx.reading(role):
         second = stage.position()
     if abs(second - first) > tolerance:
-        raise RunFailed(f"{ctx.instruments.describe('stage')}: position readings at rest disagree "
+        raise RunFailed(f"{ctx.instruments.describe(role)}: position readings at rest disagree "
                         f"({first:.9g} m, then {second:.9g} m {poll:g} s later): one cannot be true")
     return second
 
 
+@dataclass
+class Approach:
+    """How an approach watches its stage: ``role`` (the stage's role), ``streams`` (guarded by
+    the watchdog while moving), ``position_stream`` (where each stage reading is recorded;
+    None: the protocol's ``crossed`` reads and records the stage itself, and advances the move
+    it was given by ``track``), ``timeout`` (None: twice the travel time plus 5 s) and
+    ``track`` (called with the BoundedMove in progress, then with None: a protocol's
+    ``resume`` restarts it after a pause)."""
+
+    streams: tuple[str, ...] = ("stage_position",)
+    position_stream: str | None = "stage_position"
+    role: str = "stage"
+    timeout: float | None = None
+    track: Callable | None = None
+
+
 def approach_until(ctx, stage: Positioner, target: float, velocity: float, blind: float, crossed,
-                   streams: tuple[str, ...], position_stream: str | None = "stage_position",
-                   timeout: float | None = None):
+                   streams: tuple[str, ...] | None = None, position_stream: str | None = "stage_position",
+                   timeout: float | None = None, how: Approach | None = None):
     """Approach ``target`` at ``velocity`` in BoundedMove segments until ``crossed()`` (the
     protocol's own reading, which records its sample and returns a truthy value when the
     threshold is passed) says so; then halt and read the stopped position.
 
-    The one "approach until a threshold, then stop" of every protocol that approaches (issue
-    24): every loop reads the stage (recorded on ``position_stream``), which extends the
-    segment; the watchdog guards ``streams``; ``timeout`` (default: twice the travel time plus
-    5 s) bounds the whole approach. Returns ``(hit, position)`` with ``hit`` what ``crossed``
-    returned, or ``(None, position)`` when the target was reached without a crossing."""
+    The one "approach until a threshold, then stop" of every protocol that approaches, and,
+    with a ``crossed`` that never fires, every long move (``bounded_move``): the start is read
+    at rest (``rest_position``), every loop reads the stage (recorded on the position stream),
+    which extends the segment; the watchdog guards the streams; the timeout bounds the whole
+    move. Returns ``(hit, position)`` with ``hit`` what ``crossed`` returned, or ``(None,
+    position)`` when the target was reached without a crossing; ``position`` is read after
+    the stop (or the arrival) is confirmed."""
+    how = how or Approach(streams or ("stage_position",), position_stream, timeout=timeout)
+    start = rest_position(ctx, stage, role=how.role)
+    limit = how.timeout if how.timeout is not None else 2 * abs(target - start) / velocity + 5.0
+    move = BoundedMove(stage, target, velocity, blind)
+    if how.track is not None:
+        how.track(move)
+    try:
+        with ctx.motion(*how.streams):
+            with ctx.reading(how.role):
+                move.start(start)
+            hit = _watch(ctx, stage, move, crossed, how, clock.now() + limit, limit)
+    finally:
+        if how.track is not None:
+            how.track(None)
+    if hit is None:
+        return None, rest_position(ctx, stage, role=how.role)
+    return hit, stopped_position(ctx, stage, role=how.role)
+
+
+def _watch(ctx, stage, move: BoundedMove, crossed, how: Approach, end: float, limit: float):
+    """The approach loop: ``crossed``'s hit (the stage halted) or None (on target)."""
     from capillab.daq.errors import RunFailed
 
-    # the axis is at rest: two agreeing readings, so that one corrupted but parseable reply
-    # (a position cut short) cannot place the first segment, which is commanded before any
-    # reading could be compared with the motion
-    start = rest_position(ctx, stage)
-    if timeout is None:
-        timeout = 2 * abs(target - start) / velocity + 5.0
-    end = clock.now() + timeout
-    move = BoundedMove(stage, target, velocity, blind)
-    with ctx.motion(*streams):
-        with ctx.reading("stage"):
-            move.start(start)
-        while True:
-            ctx.checkpoint()
-            hit = crossed()
-            if hit:
-                with ctx.reading("stage"):
-                    stage.halt()
-                break
-            with ctx.reading("stage"):
-                p = stage.position()
-                if position_stream:
-                    ctx.record(position_stream, ctx.clock(), p)
-                move.advance(p)
-                if move.done():
-                    return None, p
-            if clock.now() > end:
+    while True:
+        before = clock.now()
+        ctx.checkpoint()
+        end += clock.now() - before          # a pause (held in the checkpoint) does not count
+        hit = crossed()
+        if hit:
+            with ctx.reading(how.role):
                 stage.halt()
-                raise RunFailed(f"{ctx.instruments.describe('stage')}: approach to {target:.7g} m not "
-                                f"done within {timeout:g} s")
-    return hit, stopped_position(ctx, stage)
+            return hit
+        with ctx.reading(how.role):
+            if how.position_stream:
+                p = stage.position()
+                ctx.record(how.position_stream, ctx.clock(), p)
+                move.advance(p)
+            if move.done():
+                return None
+        if clock.now() > end:
+            stage.halt()
+            raise RunFailed(f"{ctx.instruments.describe(how.role)}: move to {move.target:.7g} m not "
+                            f"done within {limit:g} s")
+
+
+def bounded_move(ctx, stage: Positioner, target: float, velocity: float, blind: float,
+                 how: Approach | None = None, sample=None) -> float:
+    """A move to ``target`` in segments of at most ``blind`` past the last reading, with a
+    timeout (``approach_until`` with no threshold); ``sample()``, when given, records the
+    protocol's other streams on the way. Returns the position read at rest on arrival."""
+    def never():
+        if sample is not None:
+            sample()
+        return None
+
+    return approach_until(ctx, stage, target, velocity, blind, never, how=how)[1]

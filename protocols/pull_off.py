@@ -23,7 +23,14 @@ from capillab.drivers.interfaces import (
 )
 
 from .base import Protocol
-from .motion import BoundedMove, clamped_travel, prepare_stage
+from .motion import (
+    Approach,
+    BoundedMove,
+    approach_until,
+    bounded_move,
+    clamped_travel,
+    prepare_stage,
+)
 
 
 @functools.lru_cache(maxsize=None)
@@ -107,14 +114,22 @@ class PullOff(Protocol):
             ctx.checkpoint()
         return f, p
 
-    def _done(self, ctx) -> bool:
-        with ctx.reading("stage"):
-            return self._move.done()
+    def _track(self, move: BoundedMove | None) -> None:
+        self._move = move
 
-    def _move_to(self, ctx, stage, target, velocity):
-        self._move = BoundedMove(stage, target, velocity, self.s["max_blind_travel"])
-        with ctx.reading("stage"):
-            self._move.start(stage.position())
+    def _how(self) -> Approach:
+        """Moves watched by the force and stage streams; ``_sample`` reads and records the stage
+        and extends the move (protocols/motion.py)."""
+        return Approach(("force", "stage_position"), None, track=self._track)
+
+    def _move_to(self, ctx, stage, force_sensor, target, velocity, sample=None) -> float:
+        """A bounded move sampling force and stage; the position read at rest on arrival."""
+        def step():
+            out = self._sample(ctx, force_sensor, stage)
+            if sample is not None:
+                sample(*out)
+
+        return bounded_move(ctx, stage, target, velocity, self.s["max_blind_travel"], self._how(), step)
 
     # --- pause: hold where we are, keep recording, carry on ----------------------------------
     def hold(self, ctx):
@@ -128,11 +143,7 @@ class PullOff(Protocol):
             self._move.start(self._stage.position())
 
     def _travel(self, ctx, stage, force_sensor, target):
-        with ctx.motion("force", "stage_position"):
-            self._move_to(ctx, stage, target, self.s["travel_speed"])
-            while not self._done(ctx):
-                self._sample(ctx, force_sensor, stage)
-        self._move = None
+        self._move_to(ctx, stage, force_sensor, target, self.s["travel_speed"])
 
     # --- camera -----------------------------------------------------------------------------
     def images(self, bench_config) -> dict | None:
@@ -186,26 +197,7 @@ class PullOff(Protocol):
     def _cycle(self, ctx, cycle, stage, force_sensor):
         s = self.s
         ctx.event(EventKind.APPROACH, cycle)
-        bridged = False
-        f_min = float("inf")
-        with ctx.motion("force", "stage_position"):
-            self._move_to(ctx, stage, s["approach_limit"], s["approach_speed"])
-            while True:
-                f, p = self._sample(ctx, force_sensor, stage)
-                if not bridged and f < -s["jump_in_force"]:
-                    bridged = True
-                    ctx.event(EventKind.JUMP_IN, cycle, f"at stage {p:.7g} m", value=f, units="N")
-                f_min = min(f_min, f)
-                if f > f_min + s["contact_force"] and (bridged or f > s["contact_force"]):
-                    with ctx.reading("stage"):
-                        stage.halt()
-                    self._move = None
-                    ctx.event(EventKind.CONTACT, cycle, f"at stage {p:.7g} m", value=f, units="N")
-                    break
-                if self._done(ctx):
-                    raise RunFailed(f"cycle {cycle + 1}: no contact down to the approach limit "
-                                    f"{s['approach_limit']:.6g} m")
-        contact_stage = stage.position()
+        contact_stage = self._approach(ctx, cycle, stage, force_sensor)
         if self._camera is not None:
             self._frame(ctx, cycle, "contact", 0.0)
         end = ctx.clock() + s["dwell"]
@@ -217,22 +209,53 @@ class PullOff(Protocol):
         final = min(contact_stage + s["retract_distance"], stage.limits()[1])
         n_frames = s["frames_per_retract"] if self._camera is not None else 0
         stops = [contact_stage + (k + 1) * s["frame_travel"] for k in range(n_frames)]
+        last = {"f": 0.0}
+
+        def watch(f, p):
+            nonlocal peak, ruptured
+            last["f"] = f
+            peak = max(peak, -f)
+            if not ruptured and peak > s["jump_in_force"] and -f < s["rupture_force"]:
+                ruptured = True
+                ctx.event(EventKind.RUPTURE, cycle, f"stage {p:.7g} m", value=peak, units="N")
+
         for target in [x for x in stops if x < final] + [final]:
-            with ctx.motion("force", "stage_position"):
-                self._move_to(ctx, stage, target, s["retract_speed"])
-                while not self._done(ctx):
-                    f, p = self._sample(ctx, force_sensor, stage)
-                    peak = max(peak, -f)
-                    if not ruptured and peak > s["jump_in_force"] and -f < s["rupture_force"]:
-                        ruptured = True
-                        ctx.event(EventKind.RUPTURE, cycle, f"stage {p:.7g} m", value=peak, units="N")
-            self._move = None
+            p = self._move_to(ctx, stage, force_sensor, target, s["retract_speed"], watch)
             if target != final and not ruptured:        # the bridge still holds: film it
                 self._frame(ctx, cycle, "retract", p - contact_stage)
+        f = last["f"]
         if not ruptured:
             ctx.event(EventKind.NO_RUPTURE, cycle, "bridge still holds at the end of the retract",
                       value=-f, units="N")
         ctx.event(EventKind.RETRACTED, cycle)
+
+    def planned_frames(self) -> int:
+        """With a camera: the dry reference, then per cycle the contact and the retract frames."""
+        return 1 + self.s["cycles"] * (1 + self.s["frames_per_retract"])
+
+    def _approach(self, ctx, cycle, stage, force_sensor) -> float:
+        """Down in bounded segments until the force shows solid contact (after the bridge, or a
+        push without one); the contact position read once the halt is confirmed."""
+        s = self.s
+        seen = {"bridged": False, "f_min": math.inf}
+
+        def crossed():
+            f, p = self._sample(ctx, force_sensor, stage)
+            if not seen["bridged"] and f < -s["jump_in_force"]:
+                seen["bridged"] = True
+                ctx.event(EventKind.JUMP_IN, cycle, f"at stage {p:.7g} m", value=f, units="N")
+            seen["f_min"] = min(seen["f_min"], f)
+            if f > seen["f_min"] + s["contact_force"] and (seen["bridged"] or f > s["contact_force"]):
+                return f, p
+            return None
+
+        hit, contact = approach_until(ctx, stage, s["approach_limit"], s["approach_speed"],
+                                      s["max_blind_travel"], crossed, how=self._how())
+        if hit is None:
+            raise RunFailed(f"cycle {cycle + 1}: no contact down to the approach limit "
+                            f"{s['approach_limit']:.6g} m")
+        ctx.event(EventKind.CONTACT, cycle, f"at stage {hit[1]:.7g} m", value=hit[0], units="N")
+        return contact
 
     def plan(self) -> list[float]:
         """Per cycle: the approach over about the retract distance, the dwell and the retract."""

@@ -62,10 +62,24 @@ def test_nan_force_is_a_fault_that_stops_the_stage():
 
 
 def test_no_contact_fails_at_the_limit_and_not_before():
+    # the fake stage moves per query, not in time: unpaced sampling keeps its 1 mm within the
+    # approach's timeout (twice the travel time at the approach speed, plus 5 s)
     stage = FakeStage(position=2e-3)
-    ctx = fake_context(settings(), stage=stage, force=FakeForce(stage, lambda z: 0.0))
+    ctx = fake_context(settings(sample_period=0.0), stage=stage, force=FakeForce(stage, lambda z: 0.0))
     proto = PullOff(ctx.settings)
     ctx.protocol = proto
     with pytest.raises(RunFailed, match="no contact down to the approach limit"):
         proto.run(ctx)
     assert stage.pos == pytest.approx(1e-3)
+
+
+def test_an_approach_that_never_arrives_times_out_and_halts():
+    """A stage that creeps (the fake moves 1 um per query, 10 ms apart: 0.1 mm/s for an
+    approach at 1 mm/s) fails on the approach's timeout, naming the stage, and is halted."""
+    stage = FakeStage(position=2e-3)
+    ctx = fake_context(settings(), stage=stage, force=FakeForce(stage, lambda z: 0.0))
+    proto = PullOff(ctx.settings)
+    ctx.protocol = proto
+    with pytest.raises(RunFailed, match="not done within 7 s"):
+        proto.run(ctx)
+    assert stage.target == stage.pos and stage.pos > 1e-3
