@@ -10,10 +10,16 @@ def cmd_check(args) -> int:
 
     sim = None
     if args.sim:
-        from capillab.simulators.bench import BENCHES, SimulatedBench
+        from capillab.quantities import did_you_mean
+        from capillab.simulators.bench import BENCHES, INSTRUMENTS, SimulatedBench
 
         from .bench import check_bench
+        from .errors import ConfigError
 
+        known = {**BENCHES, **INSTRUMENTS}
+        if args.sim not in known:
+            raise ConfigError(f"--sim: unknown simulated bench or instrument {args.sim!r}"
+                              f"{did_you_mean(args.sim, known)}; known: {', '.join(known)}")
         # a bench as 'run --sim' has it (in-process, its own clock); one instrument served alone
         sim = SimulatedBench.start(args.sim, in_process=args.sim in BENCHES)
         bench = check_bench(sim.config)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import logging
 import math
 import os
 import threading
@@ -29,6 +30,10 @@ from capillab.analysis.runfile import (
     flushed_counts,
     swmr_copy,
 )
+
+from .disk import SAMPLE_BYTES, DiskFull, Reserve, is_enospc, room_for
+
+log = logging.getLogger("capillab")
 
 FORMAT_VERSION = "1.2"
 IMAGE_SCALE = 256.0
@@ -95,6 +100,10 @@ class RunRecorder:
         self._last_flush = time.monotonic()
         self.t0 = clock.now()
         self.closed = False
+        #: why writing stopped: the disk had no room left (daq/disk.py); None while writing
+        self.disk_full: str | None = None
+        self._hdf5_failed = False           # a write failed inside HDF5 (nothing more is written)
+        self._reserve = Reserve(self.path)
         from .taps import Taps
 
         self.taps = Taps()
@@ -159,7 +168,29 @@ class RunRecorder:
     def clock(self) -> float:
         return clock.now() - self.t0
 
+    def _check_room(self, nbytes: int) -> None:
+        """Stop writing, before HDF5 meets a full disk (daq/disk.py), with DiskFull."""
+        if self.disk_full:
+            raise DiskFull(self.disk_full)
+        try:
+            room_for(self.path, nbytes)
+        except DiskFull as exc:
+            self.disk_full = str(exc)
+            self._reserve.release()          # the room to close the file
+            raise
+
+    def _write_failed(self, exc: BaseException) -> None:
+        """A write that found the disk full anyway (another program filled it): DiskFull."""
+        if not is_enospc(exc):
+            raise exc
+        self._hdf5_failed = True
+        self._reserve.release()
+        self.disk_full = f"run file {self.path}: disk full while writing: {exc}"[:300]
+        raise DiskFull(self.disk_full) from None
+
     def record(self, stream: str, t: float, value: float) -> None:
+        if self.disk_full:
+            raise DiskFull(self.disk_full)
         with self._lock:
             ts, vs = self._buffers[stream]
             ts.append(t)
@@ -184,17 +215,24 @@ class RunRecorder:
     def record_frame(self, camera: str, t: float, image: np.ndarray) -> None:
         """One camera frame, written at once (frames are large; they do not wait for a flush)."""
         with self._lock:
-            g = self._file["images"][camera]
-            fr, tt = g["frames"], g["time"]
-            n = fr.shape[0]
-            fr.resize((n + 1,) + fr.shape[1:])
-            fr[n] = np.clip(np.rint(np.nan_to_num(np.asarray(image, dtype=np.float64)) * IMAGE_SCALE),
-                            0, 65535).astype("<u2")   # an invalid frame is kept (as 0) and faulted
-            tt.resize((n + 1,))
-            tt[n] = t
-            fr.flush()
-            tt.flush()
+            self._check_room(2 * int(np.asarray(image).size) + (64 << 10))
+            try:
+                self._write_frame(camera, t, image)
+            except (OSError, RuntimeError) as exc:
+                self._write_failed(exc)
         self.taps.feed_frame(camera, t, image)
+
+    def _write_frame(self, camera: str, t: float, image) -> None:
+        g = self._file["images"][camera]
+        fr, tt = g["frames"], g["time"]
+        n = fr.shape[0]
+        fr.resize((n + 1,) + fr.shape[1:])
+        fr[n] = np.clip(np.rint(np.nan_to_num(np.asarray(image, dtype=np.float64)) * IMAGE_SCALE),
+                        0, 65535).astype("<u2")   # an invalid frame is kept (as 0) and faulted
+        tt.resize((n + 1,))
+        tt[n] = t
+        fr.flush()
+        tt.flush()
 
     def event(self, kind: EventKind | str, t: float | None = None, cycle: int = -1, detail: str = "",
               value: float = math.nan, units: str = "") -> None:
@@ -231,59 +269,107 @@ class RunRecorder:
         """Write every buffered sample up to the flush point (all of them when ``final``), the
         pending events, then one ``flush_points`` row; a crash leaves consistent streams."""
         with self._lock:
-            if self.closed:
-                return
-            f = self._file
-            cut = math.inf if final else self.flush_point()
-            for name, (ts, vs) in self._buffers.items():
-                if not ts:
-                    continue
-                t, v = _concat(ts), _concat(vs)
-                ts.clear()
-                vs.clear()
-                if cut < math.inf:
-                    keep = t <= cut
-                    if not keep.all():
-                        later_t, later_v = t[~keep], v[~keep]
-                        if len(later_t) <= 64:      # scalars keep _concat on its fast path
-                            ts.extend(later_t.tolist())
-                            vs.extend(later_v.tolist())
-                        else:
-                            ts.append(later_t)
-                            vs.append(later_v)
-                        t, v = t[keep], v[keep]
-                if not len(t):
-                    continue
-                n = self._counts[name]            # both datasets of a stream hold n samples
-                for ds, arr in zip(self._ds[name], (t, v)):
-                    _append(ds, n, arr)
-                    ds.flush()
-                self._counts[name] += len(t)
-            if self._events:
-                ds = self._events_ds
-                n = ds.shape[0]
-                ds.resize((n + len(self._events),))
-                ds[n:] = np.array(self._events, dtype=EVENT_DTYPE)
+            if self.closed or self.disk_full:
+                return        # nothing more is written to a full disk (close still closes)
+            pending = sum(len(x) if isinstance(x, np.ndarray) else 1
+                          for ts, _ in self._buffers.values() for x in ts)
+            self._check_room(pending * SAMPLE_BYTES + len(self._events) * EVENT_DTYPE.itemsize + (64 << 10))
+            try:
+                self._write(final)
+            except (OSError, RuntimeError) as exc:
+                self._write_failed(exc)
+
+    def _write(self, final: bool) -> None:
+        f = self._file
+        cut = math.inf if final else self.flush_point()
+        for name, (ts, vs) in self._buffers.items():
+            if not ts:
+                continue
+            t, v = _concat(ts), _concat(vs)
+            ts.clear()
+            vs.clear()
+            if cut < math.inf:
+                keep = t <= cut
+                if not keep.all():
+                    later_t, later_v = t[~keep], v[~keep]
+                    if len(later_t) <= 64:      # scalars keep _concat on its fast path
+                        ts.extend(later_t.tolist())
+                        vs.extend(later_v.tolist())
+                    else:
+                        ts.append(later_t)
+                        vs.append(later_v)
+                    t, v = t[keep], v[keep]
+            if not len(t):
+                continue
+            n = self._counts[name]            # both datasets of a stream hold n samples
+            for ds, arr in zip(self._ds[name], (t, v)):
+                _append(ds, n, arr)
                 ds.flush()
-                self._events.clear()
-            fp = self._flush_points
-            n = fp.shape[0]
-            fp.resize((n + 1, fp.shape[1]))
-            point = cut if cut < math.inf else max(self._last_t.values(), default=self.clock())
-            fp[n] = [point] + [float(self._counts[k]) for k in self._buffers]
-            f.flush()                 # after the streams' own flushes: flush_points goes last
-            self._last_flush = time.monotonic()
+            self._counts[name] += len(t)
+        if self._events:
+            ds = self._events_ds
+            n = ds.shape[0]
+            ds.resize((n + len(self._events),))
+            ds[n:] = np.array(self._events, dtype=EVENT_DTYPE)
+            ds.flush()
+            self._events.clear()
+        fp = self._flush_points
+        n = fp.shape[0]
+        fp.resize((n + 1, fp.shape[1]))
+        point = cut if cut < math.inf else max(self._last_t.values(), default=self.clock())
+        fp[n] = [point] + [float(self._counts[k]) for k in self._buffers]
+        f.flush()                 # after the streams' own flushes: flush_points goes last
+        self._last_flush = time.monotonic()
 
     def close(self, status: str, reason: str = "", results: dict | None = None,
               end_metadata: dict | None = None) -> None:
-        """Flush, leave SWMR, then write the final status, end metadata and results."""
+        """Flush, leave SWMR, then write the final status, end metadata and results.
+
+        After a full disk (``disk_full``) the samples not yet written are dropped, the events
+        (the fault, the stops) and the status are written in the room kept for it; when HDF5
+        itself met the full disk nothing more is written and the file is left ``running`` for
+        ``capillab recover`` (DiskFull says so)."""
         with self._lock:
             if self.closed:
                 return
-            self.flush(final=True)
+            self._reserve.release()
+            broken = self.disk_full is not None and self._hdf5_failed
+            if self.disk_full is not None and not broken:
+                for ts, vs in self._buffers.values():
+                    ts.clear()
+                    vs.clear()
+                self._write_quietly()
+            elif not broken:
+                self.flush(final=True)
             self._ds, self._events_ds, self._flush_points = {}, None, None
-            self._file.close()
-            self.closed = True
+            try:
+                self._file.close()
+            except (OSError, RuntimeError) as exc:
+                if self.disk_full is None:
+                    raise
+                log.warning("run file %s: not closed cleanly: %s", self.path, exc)
+            finally:
+                self.closed = True
+        if broken:
+            raise DiskFull(f"{self.disk_full}; the file is left running: 'capillab recover {self.path}' "
+                           "closes it")
+        try:
+            self._finish(status, reason, results, end_metadata)
+        except (OSError, RuntimeError) as exc:
+            if not is_enospc(exc):
+                raise
+            raise DiskFull(f"run file {self.path}: disk full while closing it: the file is left running: "
+                           f"'capillab recover {self.path}' closes it") from None
+
+    def _write_quietly(self) -> None:
+        """The last events of a run stopped by a full disk, within the room kept for them."""
+        try:
+            self._write(final=True)
+        except (OSError, RuntimeError) as exc:
+            self._hdf5_failed = True
+            log.warning("run file %s: the last events not written: %s", self.path, exc)
+
+    def _finish(self, status, reason, results, end_metadata) -> None:
         with h5py.File(self.path, "r+") as f:
             f.attrs["status"] = status
             f.attrs["reason"] = reason

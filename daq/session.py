@@ -82,6 +82,7 @@ def check_bench_file(path: str) -> BenchConfig:
 
 def prepare(request: RunRequest) -> Prepared:
     """Check the whole request; raise ConfigError listing every problem found."""
+    from .disk import check_out, estimate_run_bytes
     from .interlocks import Interlocks
     from .settings import load_toml, rated_problems, resolve_settings
 
@@ -92,6 +93,7 @@ def prepare(request: RunRequest) -> Prepared:
     if request.seed is not None and not request.sim:
         raise ConfigError("--seed draws the simulated bench's parts: it goes with --sim")
     proto_cls = load_protocol(request.protocol)
+    check_out(request.out_dir, 0)          # a folder, writable: before a simulated bench starts
     file_settings = load_toml(request.config_file, "protocol config") if request.config_file else {}
     file_settings = file_settings.get("settings", file_settings)
     resolve_settings(proto_cls.SETTINGS, file_settings, request.overrides, complete=False)
@@ -119,6 +121,7 @@ def prepare(request: RunRequest) -> Prepared:
             raise ConfigError(*rated)
         protocol = proto_cls(settings)
         check_roles(bench, proto_cls.ROLES, proto_cls.OPTIONAL_ROLES)
+        check_out(request.out_dir, estimate_run_bytes(protocol, settings, bench.raw))
         interlocks = Interlocks()
         interlocks.add_from_config(bench.interlocks, protocol.streams())
         liquid = None
@@ -196,28 +199,36 @@ def execute(prepared: Prepared, operator: Operator | None = None, listeners=(),
             end_meta = {"instruments": ids}
             if sim is not None:
                 end_meta["simulation_truth"] = sim.world.truth
-            recorder.close(status, reason, end_metadata=end_meta)
+            status, reason = _close(recorder, status, reason, end_meta)
         finally:
             if not recorder.closed:
-                recorder.close("failed", reason or "interrupted")
+                _close(recorder, "failed", reason or "interrupted", None)
             instruments.close()
     finally:
         if sim is not None:
             sim.stop()
     outcome = Outcome(path, status, reason, protocol_cls=proto_cls)
-    if req.analyze:
+    if req.analyze and recorder.disk_full is None:      # a full disk takes no results
         analyse_into(outcome, write=True)
     return outcome
 
 
+def _close(recorder, status: str, reason: str, end_meta: dict | None) -> tuple[str, str]:
+    """Close the run file; a disk that filled makes the run failed with its reason (the file
+    closed ``failed``, or left for ``capillab recover`` when even that found no room)."""
+    from .disk import DiskFull
+
+    try:
+        recorder.close(status, reason, end_metadata=end_meta)
+    except DiskFull as exc:       # its text begins with the disk_full that stopped the run
+        seen = recorder.disk_full and recorder.disk_full in reason
+        return "failed", str(exc) if seen or not reason else f"{reason}; {exc}"
+    return status, reason
+
+
 def analyse_into(outcome: Outcome, write: bool) -> None:
     """Analyse the run file of ``outcome``; a failed analysis is ``analysis_error``."""
-    import h5py
-
     from capillab.analysis.runfile import read_run
-
-    from .output import clean
-    from .recorder import write_results
 
     try:
         run = read_run(outcome.run_file)
@@ -227,15 +238,33 @@ def analyse_into(outcome: Outcome, write: bool) -> None:
         log.warning("analysis of %s failed: %s", outcome.run_file, outcome.analysis_error)
         return
     outcome.analysis = result
-    if write:
-        from capillab.analysis.versions import write_version
+    if write and not _results_written(outcome.run_file, run.protocol, result):
+        outcome.analysis_error = "results not written to the run file: its disk is full"
 
-        from .nexus import write_default_plot
 
-        write_version(outcome.run_file, clean(result), {}, {}, number=0)   # v000: the run's own
-        with h5py.File(outcome.run_file, "r+") as f:
+def _results_written(path, protocol: str, result: dict) -> bool:
+    """Write the analysis into the run file (v000, the results, the default plot); a disk
+    without room for it is a logged warning, never a traceback."""
+    import h5py
+
+    from capillab.analysis.versions import write_version
+
+    from .disk import is_enospc
+    from .nexus import write_default_plot
+    from .output import clean
+    from .recorder import write_results
+
+    try:
+        write_version(path, clean(result), {}, {}, number=0)   # v000: the run's own
+        with h5py.File(path, "r+") as f:
             write_results(f, clean(result))
-            write_default_plot(f, run.protocol, clean(result))
+            write_default_plot(f, protocol, clean(result))
+    except (OSError, RuntimeError) as exc:
+        if not is_enospc(exc):
+            raise
+        log.warning("analysis of %s not written: disk full", path)
+        return False
+    return True
 
 
 def run_session(request: RunRequest, operator: Operator | None = None, listeners=(),

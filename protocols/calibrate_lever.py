@@ -27,7 +27,7 @@ from capillab.drivers.interfaces import BufferedInput, HumiditySensor, OpticalLe
 from .acquire import blocks
 from .base import Protocol
 from .calibrations import write_calibration
-from .motion import BoundedMove, prepare_stage
+from .motion import Approach, BoundedMove, approach_until, bounded_move, prepare_stage
 
 LEVER_SETTINGS = {
     "approach_start": Setting(None, "m", help="stage position with the tip well clear of the substrate"),
@@ -67,15 +67,24 @@ def sample(ctx, lever, stage, move: BoundedMove | None = None, times: list | Non
     return v, p
 
 
+class _Watch:
+    """The lever benches' moves: guarded on the lever and stage streams, each loop a lever and
+    a stage sample (``sample``) that extends the move in progress (protocols/motion.py)."""
+
+    def __init__(self):
+        self.move: BoundedMove | None = None
+
+    def track(self, move: BoundedMove | None) -> None:
+        self.move = move
+
+    def how(self) -> Approach:
+        return Approach(("lever_signal", "stage_position"), None, track=self.track)
+
+
 def travel(ctx, s, lever, stage, target, speed=None) -> None:
-    move = BoundedMove(stage, target, speed or s["travel_speed"], s["max_blind_travel"])
-    with ctx.motion("lever_signal", "stage_position"):
-        move.start(stage.position())
-        while True:
-            sample(ctx, lever, stage, move)
-            with ctx.reading("stage"):
-                if move.done():
-                    return
+    w = _Watch()
+    bounded_move(ctx, stage, target, speed or s["travel_speed"], s["max_blind_travel"], w.how(),
+                 lambda: sample(ctx, lever, stage, w.move))
 
 
 def baseline(ctx, lever, stage, n: int = 20) -> float:
@@ -83,20 +92,20 @@ def baseline(ctx, lever, stage, n: int = 20) -> float:
 
 
 def approach(ctx, s, lever, stage, rise: float, base: float) -> float:
-    """Approach until the signal rises ``rise`` over ``base``; the stage position there."""
-    move = BoundedMove(stage, s["approach_limit"], s["approach_speed"], s["max_blind_travel"])
-    with ctx.motion("lever_signal", "stage_position"):
-        move.start(stage.position())
-        while True:
-            v, p = sample(ctx, lever, stage, move)
-            if v > base + rise:
-                with ctx.reading("stage"):
-                    stage.halt()
-                return p
-            with ctx.reading("stage"):
-                if move.done():
-                    raise RunFailed(f"no contact up to the approach limit {s['approach_limit']:.7g} m "
-                                    f"(signal {v:.3g} V, free level {base:.3g} V)")
+    """Approach until the signal rises ``rise`` over ``base``; the stage position once the
+    halt is confirmed."""
+    w, last = _Watch(), {}
+
+    def crossed():
+        last["v"], _ = sample(ctx, lever, stage, w.move)
+        return last["v"] > base + rise
+
+    hit, p = approach_until(ctx, stage, s["approach_limit"], s["approach_speed"], s["max_blind_travel"],
+                            crossed, how=w.how())
+    if not hit:
+        raise RunFailed(f"no contact up to the approach limit {s['approach_limit']:.7g} m "
+                        f"(signal {last['v']:.3g} V, free level {base:.3g} V)")
+    return p
 
 
 def start(ctx, s, stage, lever) -> None:
@@ -141,20 +150,18 @@ def force_curve(ctx, s, lever, stage) -> dict:
     ctx.event("force-curve", detail="constant-compliance calibration")
     t0 = ctx.clock()
     positions, signals, times = [], [], []
-    move = BoundedMove(stage, s["approach_limit"], s["curve_speed"], s["max_blind_travel"])
-    with ctx.motion("lever_signal", "stage_position"):
-        move.start(stage.position())
-        while True:
-            v, p = sample(ctx, lever, stage, move, times)
-            positions.append(p)
-            signals.append(v)
-            if v > base + s["curve_push"]:
-                with ctx.reading("stage"):
-                    stage.halt()
-                break
-            with ctx.reading("stage"):
-                if move.done():
-                    raise RunFailed("force curve: the signal never rose by curve_push before the approach limit")
+    w = _Watch()
+
+    def crossed():
+        v, p = sample(ctx, lever, stage, w.move, times)
+        positions.append(p)
+        signals.append(v)
+        return v > base + s["curve_push"]
+
+    hit, _ = approach_until(ctx, stage, s["approach_limit"], s["curve_speed"], s["max_blind_travel"],
+                            crossed, how=w.how())
+    if not hit:
+        raise RunFailed("force curve: the signal never rose by curve_push before the approach limit")
     ctx.event("force-curve-end", value=ctx.clock() - t0, units="s")
     # the stage was read after the lever, a variable time later on a loaded machine: pair each
     # signal with the stage position interpolated at the signal's own time (a random skew is

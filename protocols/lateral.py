@@ -17,7 +17,7 @@ from capillab.drivers.interfaces import BufferedInput, ChannelDisplacementSensor
 
 from .acquire import blocks
 from .base import Protocol
-from .motion import prepare_stage, wait_on_target
+from .motion import Approach, bounded_move, prepare_stage
 
 
 def record(ctx, daq, sensors: dict, rate: float, duration: float) -> None:
@@ -26,6 +26,10 @@ def record(ctx, daq, sensors: dict, rate: float, duration: float) -> None:
         for t, data in it:
             for stream, sensor in sensors.items():
                 ctx.record_block(stream, t, sensor.to_displacement(data[sensor.channel]))
+
+
+#: the shift stage's speed for every move, m/s (the plan's step times use it too)
+SHIFT_SPEED = 0.2e-3
 
 
 class _Lateral(Protocol):
@@ -37,14 +41,21 @@ class _Lateral(Protocol):
         "origin": Setting(None, "m", help="stage position of zero shift"),
         "rate": Setting(1000.0, "Hz", gt=0, help="sampling rate of the lasers"),
         "shuttle_stiffness": Setting(0.0, "N/m", ge=0, help="k_sh from calibrate-shuttle (0: the bench's [sample] value)"),
+        "max_blind_travel": Setting(20e-6, "m", gt=0, le=1e-3, help="a move of the shift stage never runs "
+                                    "more than this past its last reading",
+                                    why="a segment longer than a millimetre is no bound on this bench"),
     }
+
+    def _move(self, ctx, stage, target: float) -> None:
+        """The shift stage to ``target`` at SHIFT_SPEED in bounded segments, read every 10 ms,
+        with a timeout (protocols/motion.bounded_move)."""
+        bounded_move(ctx, stage, target, SHIFT_SPEED, self.s["max_blind_travel"],
+                     Approach((), "", poll=0.01))
 
     def _prepare(self, ctx):
         stage = ctx.role("stage", Positioner)
         prepare_stage(ctx, stage, "the shift stage")
-        stage.set_velocity(0.2e-3)
-        stage.move_to(self.s["origin"])
-        wait_on_target(ctx, stage)
+        self._move(ctx, stage, self.s["origin"])
         return stage, ctx.role("daq", BufferedInput), {"x": ctx.role("shuttle", ChannelDisplacementSensor),
                                                        "e": ctx.role("shift", ChannelDisplacementSensor)}
 
@@ -67,19 +78,18 @@ class LateralStatic(_Lateral):
         stage, daq, sensors = self._prepare(ctx)
         for i, e in enumerate(self.shifts):
             ctx.progress(i, len(self.shifts), "shifts")
-            stage.move_to(self.s["origin"] + e)
-            wait_on_target(ctx, stage)
+            self._move(ctx, stage, self.s["origin"] + e)
             ctx.sleep(self.s["settle"])
             ctx.event("record", i, f"shift {e:.6g} m")
             record(ctx, daq, sensors, self.s["rate"], self.s["record_time"])
             ctx.event("record-end", i)
         ctx.progress(len(self.shifts), len(self.shifts), "shifts")
-        stage.move_to(self.s["origin"])
+        self._move(ctx, stage, self.s["origin"])
 
     def plan(self) -> list[float]:
         """Per shift: the step at the shift stage's 0.2 mm/s, the settling wait and the record."""
         steps = [abs(b - a) for a, b in zip([0.0, *self.shifts[:-1]], self.shifts)]
-        return [d / 0.2e-3 + self.s["settle"] + self.s["record_time"] for d in steps]
+        return [d / SHIFT_SPEED + self.s["settle"] + self.s["record_time"] for d in steps]
 
     def hold(self, ctx):
         ctx.role("stage", Positioner).halt()

@@ -164,9 +164,10 @@ def rest_position(ctx, stage: Positioner, poll: float = 0.01, tolerance: float =
 @dataclass
 class Approach:
     """How an approach watches its stage: ``role`` (the stage's role), ``streams`` (guarded by
-    the watchdog while moving), ``position_stream`` (where each stage reading is recorded;
-    None: the protocol's ``crossed`` reads and records the stage itself, and advances the move
-    it was given by ``track``), ``timeout`` (None: twice the travel time plus 5 s) and
+    the watchdog while moving), ``position_stream`` (where each stage reading is recorded; ""
+    reads the stage each loop and records nothing; None: the protocol's ``crossed`` reads and
+    records the stage itself, and advances the move it was given by ``track``), ``poll`` (a
+    wait per loop, s, for a loop that samples nothing else), ``timeout`` (None: twice the travel time plus 5 s) and
     ``track`` (called with the BoundedMove in progress, then with None: a protocol's
     ``resume`` restarts it after a pause)."""
 
@@ -175,6 +176,7 @@ class Approach:
     role: str = "stage"
     timeout: float | None = None
     track: Callable | None = None
+    poll: float = 0.0
 
 
 def approach_until(ctx, stage: Positioner, target: float, velocity: float, blind: float, crossed,
@@ -223,10 +225,13 @@ def _watch(ctx, stage, move: BoundedMove, crossed, how: Approach, end: float, li
             with ctx.reading(how.role):
                 stage.halt()
             return hit
+        if how.poll:
+            clock.sleep(how.poll)
         with ctx.reading(how.role):
-            if how.position_stream:
+            if how.position_stream is not None:
                 p = stage.position()
-                ctx.record(how.position_stream, ctx.clock(), p)
+                if how.position_stream:
+                    ctx.record(how.position_stream, ctx.clock(), p)
                 move.advance(p)
             if move.done():
                 return None

@@ -41,7 +41,15 @@ from capillab.drivers.interfaces import (
 from .acquire import blocks
 from .base import Protocol
 from .calibrations import write_calibration
-from .motion import BoundedMove, clamped_travel, prepare_stage, wait_on_target
+from .motion import (
+    Approach,
+    BoundedMove,
+    approach_until,
+    bounded_move,
+    clamped_travel,
+    prepare_stage,
+    wait_on_target,
+)
 
 G = 9.81
 AXES = {"axial": ("stage_z", "dz", "stage_z"), "radial": ("stage_x", "dx", "stage_x")}
@@ -264,31 +272,36 @@ class ShockAbsorber(Protocol):
         ctx.checkpoint()
         return z, x, p
 
+    def _track(self, move: BoundedMove | None) -> None:
+        self._move = move
+
     def _bounded(self, ctx, stage, stream, target, speed, until=None):
-        """A bounded move sampling as it goes; ``until(d_z, d_x)`` true halts it early."""
+        """A bounded move sampling as it goes (protocols/motion.approach_until; the caller's
+        ``ctx.motion`` guards the streams); ``until(d_z, d_x)`` true halts it early, and the
+        stop is confirmed before it returns True."""
         n = self.s["travel_samples"]
-        self._move = BoundedMove(stage, target, speed, self.s["max_blind_travel"])
-        with ctx.reading(stream):
-            self._move.start(stage.position())
-        try:
-            while True:
-                z, x, p = self._sample(ctx, stage, stream, n)
-                if until is not None and until(z, x):
-                    with ctx.reading(stream):
-                        stage.halt()
-                    wait_on_target(ctx, stage, poll=0.002)
-                    return True
+        how = Approach((), None, role=stream, track=self._track)
+
+        def crossed():
+            z, x, p = self._sample(ctx, stage, stream, n)
+            if self._move is not None:
                 self._move.advance(p)
-                ctx.checkpoint()
-                with ctx.reading(stream):
-                    if self._move.done():
-                        return False
-        finally:
-            self._move = None
+            return until is not None and until(z, x)
+
+        hit, _ = approach_until(ctx, stage, target, speed, self.s["max_blind_travel"], crossed, how=how)
+        return bool(hit)
 
     def _step_to(self, ctx, stage, target):
+        """One static step (at most max_blind_travel, checked with the settings: a single
+        segment) and its arrival, with a timeout."""
         stage.move_to(target)
         wait_on_target(ctx, stage, poll=0.002)
+
+    def _go_to_start(self, ctx, stage, stream, target):
+        """From wherever the stage is to the start: bounded segments, each stage reading
+        recorded on ``stream``, with a timeout."""
+        bounded_move(ctx, stage, target, self.s["approach_speed"], self.s["max_blind_travel"],
+                     Approach((stream,), stream, role=stream, track=self._track))
 
     def _contact(self, ctx, axis, stage, stream, start, i_main, leg):
         d0 = self.s["contact_deflection"]
@@ -328,8 +341,7 @@ class ShockAbsorber(Protocol):
             if not lo <= start <= hi - s["approach_range"] - s["shock"]:
                 raise RunFailed(f"{axis}: start {start:.6g} m leaves no room for the approach and the shock "
                                 f"within the stage limits [{lo:.6g}, {hi:.6g}] m")
-            stage.set_velocity(s["approach_speed"])
-            self._step_to(ctx, stage, start)
+            self._go_to_start(ctx, stage, AXES[axis][2], start)
         ctx.event("baseline", detail="no contact, no load: the lasers' zero")
         zero = [self._read_raw(ctx) for _ in range(2)]
         self.zero = tuple(np.mean(zero, axis=0))
