@@ -75,8 +75,12 @@ class Reserve:
     back when the disk is found full: the room to close the file even when another program
     took every free byte."""
 
+    @staticmethod
+    def path_for(run_file: Path) -> Path:
+        return run_file.with_name(f".{run_file.name}.reserve")
+
     def __init__(self, run_file: Path):
-        self.path = run_file.with_name(f".{run_file.name}.reserve")
+        self.path = self.path_for(run_file)
         try:
             with open(self.path, "wb") as fh:
                 fh.write(bytes(HEADROOM))

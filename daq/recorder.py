@@ -437,6 +437,7 @@ def recover(path: str | Path, out: str | Path | None = None, timeout: float | No
     src = Path(path)
     dst = Path(out) if out else src.with_name(src.stem + "-recovered.h5")
     check_file(src)
+    Reserve.path_for(src).unlink(missing_ok=True)   # a dead writer's reserve: room for the copy
     fd = os.open(dst, os.O_CREAT | os.O_EXCL | os.O_WRONLY, FILE_MODE)
     os.close(fd)
     try:
