@@ -32,7 +32,7 @@ from capillab.drivers.interfaces import (
 
 from .base import Protocol
 from .lateral import record
-from .motion import prepare_stage, wait_on_target
+from .motion import Approach, bounded_move, prepare_stage
 
 G = 9.81
 
@@ -60,6 +60,10 @@ def _sensor_identity(run, role: str) -> dict:
     return lateral_fit._role_identity(run, role)
 
 
+#: calibrate-beam's move to the approach start, m/s (the pull-off travel_speed default)
+BEAM_TRAVEL_SPEED = 1e-3
+
+
 class CalibrateBeam(Protocol):
     NAME = "calibrate-beam"
     NEXUS_PLOT = ("deflection", "masses")   # NeXus default plot (daq/nexus.py): signal, axis
@@ -76,7 +80,8 @@ class CalibrateBeam(Protocol):
 
     SETTINGS = {**SETTINGS,
                 "max_sample_gap": Setting(0.1, "s", help="(the pull-off bench's watchdog setting)"),
-                "max_blind_travel": Setting(20e-6, "m", help="(the pull-off bench's bounded-move setting)")}
+                "max_blind_travel": Setting(20e-6, "m", help="the move to approach_start never runs more than "
+                                                             "this past the stage's last reading")}
 
     def __init__(self, settings):
         self.s = settings
@@ -94,8 +99,9 @@ class CalibrateBeam(Protocol):
         stage = ctx.role("stage", Positioner)
         beam = ctx.role("force", BeamForceSensor)
         prepare_stage(ctx, stage)
-        stage.move_to(self.s["approach_start"])
-        wait_on_target(ctx, stage)
+        # away from the beam in bounded segments, read every 10 ms, with a timeout
+        bounded_move(ctx, stage, self.s["approach_start"], BEAM_TRAVEL_SPEED, self.s["max_blind_travel"],
+                     Approach((), "", poll=0.01))
         for i, m in enumerate(self.masses):
             ctx.progress(i, len(self.masses), "masses")
             ctx.prompt(f"hang the {m * 1e6:g} mg proof mass on the beam", action="hang_mass", mass=m)

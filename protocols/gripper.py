@@ -30,7 +30,7 @@ from capillab.daq.settings import Setting
 from capillab.drivers.interfaces import Camera, Positioner
 
 from .base import Protocol, camera_frame_size
-from .motion import prepare_stage, wait_on_target
+from .motion import Approach, bounded_move, prepare_stage
 
 IMAGE_LIMIT = 65535.0
 
@@ -46,6 +46,9 @@ COMMON = {
     "settle": Setting(0.2, "s", ge=0, help="wait after each move before imaging"),
     "pixel_size": Setting(0.0, "m", ge=0, help="m/px (0: the camera's calibration)"),
     "max_sample_gap": Setting(0.5, "s", gt=0, help="longest silence of the stage stream while moving"),
+    "max_blind_travel": Setting(50e-6, "m", gt=0, le=1e-3, help="a move never runs more than this past the "
+                                "stage's last reading", why="a segment longer than a millimetre is no bound "
+                                                            "at these gaps"),
 }
 
 
@@ -88,16 +91,12 @@ class _GripperBase(Protocol):
         return liq
 
     def _move(self, ctx, stage, target: float, speed: float) -> None:
-        stage.set_velocity(speed)
-        stage.move_to(target)
-        with ctx.motion("stage_position"):
-            while True:
-                ctx.checkpoint()
-                ctx.record("stage_position", ctx.clock(), stage.position())
-                if stage.on_target():
-                    break
-                ctx.sleep(0.05)
-        wait_on_target(ctx, stage)
+        """To ``target`` at ``speed`` in bounded segments (protocols/motion.bounded_move), each
+        stage reading recorded, with a timeout; read often enough (at most every 50 ms) that a
+        segment is extended before the stage reaches its end."""
+        blind = self.s["max_blind_travel"]
+        poll = min(0.05, blind / (4 * speed))
+        bounded_move(ctx, stage, target, speed, blind, Approach(poll=poll))
 
     def _frames(self, ctx, cam, n: int, cycle: int, what: str) -> None:
         """``n`` good frames: a frame with non-finite or out-of-range levels is an event and is
@@ -151,10 +150,12 @@ class ContactAngleHysteresis(_GripperBase):
         s = self.s
         stage = ctx.role("stage", Positioner)
         cam = ctx.role("camera", Camera)
-        prepare_stage(ctx, stage, "the gripper stage")
-        self._setup(ctx)
         low = s["start"] - s["advance_travel"]
         high = low + s["recede_travel"]
+        prepare_stage(ctx, stage, "the gripper stage", positions={"start": s["start"], "start - advance_travel": low,
+                                                                   "the receding end": high},
+                      stream="stage_position")
+        self._setup(ctx)
         f = s["check_fraction"]
         views = {"advancing check": low + f * s["advance_travel"], "advancing": low,
                  "receding check": high - f * s["recede_travel"], "receding": high}
@@ -220,7 +221,9 @@ class GripperFeeding(_GripperBase):
         s = self.s
         stage = ctx.role("stage", Positioner)
         cam = ctx.role("camera", Camera)
-        prepare_stage(ctx, stage, "the gripper stage")
+        bottom = s["surface"] - s["immersion"]
+        prepare_stage(ctx, stage, "the gripper stage", positions={"start": s["start"], "surface - immersion": bottom},
+                      stream="stage_position")
         d = self.diameter(ctx.sample or {})
         if s["immersion"] < 2 * d:
             raise ConfigError(f"setting immersion: {s['immersion'] * 1e3:.4g} mm is less than 2 gripper diameters "

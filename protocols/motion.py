@@ -161,6 +161,11 @@ def rest_position(ctx, stage: Positioner, poll: float = 0.01, tolerance: float =
     return second
 
 
+#: a checkpoint that held the loop longer than this (s) was a pause: the protocol's ``hold``
+#: halted the stage, so the move is commanded again from where the stage is
+PAUSED = 0.01
+
+
 @dataclass
 class Approach:
     """How an approach watches its stage: ``role`` (the stage's role), ``streams`` (guarded by
@@ -219,7 +224,10 @@ def _watch(ctx, stage, move: BoundedMove, crossed, how: Approach, end: float, li
     while True:
         before = clock.now()
         ctx.checkpoint()
-        end += clock.now() - before          # a pause (held in the checkpoint) does not count
+        if (held := clock.now() - before) > PAUSED:
+            end += held                      # a pause (held in the checkpoint) does not count,
+            with ctx.reading(how.role):      # and the stage it halted carries on from where it is
+                move.start(stage.position())
         hit = crossed()
         if hit:
             with ctx.reading(how.role):
