@@ -39,7 +39,9 @@ from capillab import clock, loopback
 
 from .faults import FaultInjector
 
-_SPLIT = re.compile(rb"(?<=[\r\n])")
+#: where one request ends: after LF, or after a CR not followed by LF (a CR LF is one
+#: terminator, so the reply is paired with the request it answers: the SMC100's ``1TP\r\n``)
+_SPLIT = re.compile(rb"(?<=\n)|(?<=\r)(?!\n)")
 
 
 def parse_listen(listen: str) -> tuple[str, int] | str:
