@@ -35,7 +35,7 @@ CLASSIC_CASES = [("pull-off", "stage", "approach", "1.6s", PULL_OFF),
                  ("pull-off", "beam_sensor", "approach", "1.6s", PULL_OFF),
                  ("harmonic", "fgen", "sweep", "0.8s", HARMONIC),
                  ("harmonic", "daq", "sweep", "0.8s", HARMONIC),
-                 ("harmonic", "camera", "sweep", "0.8s", HARMONIC)]
+                 ("harmonic", "camera", "a frequency's frame", "0.3s", HARMONIC)]
 #: phase times from fault-free runs (the events' times on the simulated clock)
 WIRE_CASES = [("pull-off", inst, phase, at, PULL_OFF)
               for inst in ("stage", "beam_sensor")
@@ -91,7 +91,8 @@ def verdict(d, kind: str, blind) -> str:
         return "silent completion"
     if "Traceback" in d.reason or "internal error" in d.reason:
         return "internal error"
-    if blind is not None and d.travel is not None and d.travel > blind + 2e-6:
+    # travel counts on a run the fault stopped (a completed run moved on, as it should)
+    if d.status != "completed" and blind is not None and d.travel is not None and d.travel > blind + 2e-6:
         return f"travel beyond max_blind_travel {blind * 1e6:g} um"
     return "ok"
 

@@ -74,7 +74,8 @@ ASSUMPTIONS = {
     "baudrate": f"{DEFAULT_BAUDRATE} baud on RS-232 (PIPython samples/connect_daisychain.py)",
     "plausibility": "a POS? reply further from the last good one than the fastest commanded VEL "
                     "allows in the time between the two queries, plus following_error (default "
-                    "5 um, assumed), is a ProtocolError (drivers/plausibility.py, issue 24); "
+                    "by model, FOLLOWING_ERRORS: 5 um on a C-863 leadscrew stage, 50 nm on a "
+                    "closed-loop piezo controller, assumed), is a ProtocolError (drivers/plausibility.py, issue 24); "
                     "not checked before the first VEL on a connection, after FRF, or while the "
                     "wave generator runs",
 }
@@ -85,6 +86,13 @@ MAX_VELOCITY = {
     "C-863": (25e-3, "the M-126.PD1's 25 mm/s (PI M-126 data sheet figure, not confirmed in public "
                      "material; max_velocity in the bench file overrides it)"),
 }
+
+#: the following-error allowance of the position plausibility check by controller model, m
+#: (assumed): a DC-motor leadscrew stage lags its profile by micrometres; a piezo stage in
+#: closed loop on its capacitive sensor (E-709/E-712/E-727 with a P-528) by nanometres, and a
+#: 5 um allowance there would let a reading cut to its integer micrometre pass (``1=99.5`` cut
+#: to ``1=99``). A bench file's following_error replaces it.
+FOLLOWING_ERRORS = {"C-863": FOLLOWING_ERROR, "E-709": 50e-9, "E-712": 50e-9, "E-727": 50e-9}
 
 _FLOAT = NUMBER
 
@@ -567,7 +575,7 @@ def _spec():
         unit_scale: float | None = None
         servo_cycle: Q("s", gt=0) | None = None
         stop_settle: Q("s", gt=0, le=10) = 0.5
-        following_error: Q("m", gt=0, le=1e-3) = FOLLOWING_ERROR
+        following_error: Q("m", gt=0, le=1e-3) | None = None      # None: FOLLOWING_ERRORS by model
         #: the stage's maximum velocity (default: the model table MAX_VELOCITY)
         max_velocity: Q("m/s", gt=0, le=1.0) | None = None
 
@@ -582,7 +590,8 @@ def _spec():
             return PIGCS2(transport, name=name, model=config.model, axis=config.axis,
                           address=config.address, unit_scale=config.unit_scale,
                           servo_cycle=config.servo_cycle, stop_settle=config.stop_settle,
-                          following_error=config.following_error)
+                          following_error=config.following_error or FOLLOWING_ERRORS.get(config.model,
+                                                                                        FOLLOWING_ERROR))
         except Exception:
             transport.close()
             raise
