@@ -123,3 +123,40 @@ def test_a_cut_first_reading_never_places_the_first_segment(tmp_path):
     assert d.fired is not None and d.status == "failed", d.reason
     assert "tube_stage" in d.reason and "cannot be true" in d.reason
     assert d.travel <= 1e-6
+
+
+def test_a_paused_approach_carries_on_from_where_the_stage_halted():
+    """A pause in the approach's checkpoint: the protocol's hold halts the stage; on resume the
+    helper commands the move again from where it halted (else it would sit still until its
+    timeout), and the paused time does not count against that timeout."""
+    from fakes import FakeStage, fake_context
+
+    from capillab.protocols.motion import Approach, approach_until
+
+    with clock.using(SimulatedClock()):
+        stage = FakeStage(position=2e-3)
+        ctx = fake_context({}, stage=stage)
+
+        class Holding:
+            def hold(self, ctx):
+                stage.halt()
+
+            def idle(self, ctx):
+                clock.sleep(0.05)
+                ctx.request_resume()
+
+            def resume(self, ctx):
+                return None
+
+        ctx.protocol = Holding()
+        calls = {"n": 0}
+
+        def crossed():
+            calls["n"] += 1
+            if calls["n"] == 5:
+                ctx.request_pause()
+            return None
+
+        hit, p = approach_until(ctx, stage, 1.9e-3, 1e-3, 20e-6, crossed, how=Approach((), "", poll=0.01))
+    assert "pause" in ctx.recorder.kinds() and "resume" in ctx.recorder.kinds()
+    assert hit is None and p == pytest.approx(1.9e-3)
