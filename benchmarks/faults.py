@@ -16,12 +16,16 @@ recorded before it to where the platform ends, m), checked against the protocol'
 ``max_blind_travel``. A case is unsafe when it completes after a fault that changes data (not
 a late reply within its timeout, not a lost camera frame), or travels further than that.
 
-Run: python benchmarks/faults.py [--markdown] [--only wire|classic] [--bench NAME]. Exits 1
-when a case is unsafe, 2 when nothing was measured.
+Run: python benchmarks/faults.py [--markdown] [--only wire|classic] [--bench NAME]
+[--write docs/faults.md] (the table and its summary replace what lies between the doc's
+``<!-- matrix -->`` and ``<!-- /matrix -->`` lines). Exits 1 when a case is unsafe, 2 when
+nothing was measured.
 """
 import argparse
+import re
 import sys
 import tempfile
+from pathlib import Path
 
 from capillab.daq.fault_drill import drill
 from capillab.daq.session import load_protocol
@@ -116,15 +120,29 @@ def cases(only: str | None):
                 yield protocol, inst, phase, after, over, kind
 
 
+HEADER = ["| protocol | instrument | phase | fault | outcome | detected after | stage travel after the fault "
+          "| verdict | reason |", "|---|---|---|---|---|---|---|---|---|"]
+
+
+def splice(doc: Path, lines: list[str]) -> None:
+    """Put ``lines`` between the doc's ``<!-- matrix -->`` and ``<!-- /matrix -->`` lines."""
+    text = doc.read_text()
+    block = "<!-- matrix -->\n" + "\n".join(lines) + "\n<!-- /matrix -->"
+    new, n = re.subn(r"<!-- matrix -->.*?<!-- /matrix -->", lambda _: block, text, flags=re.S)
+    if n != 1:
+        raise SystemExit(f"{doc}: no <!-- matrix --> ... <!-- /matrix --> block")
+    doc.write_text(new)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--markdown", action="store_true", help="short reasons, for docs/faults.md")
     ap.add_argument("--only", choices=("wire", "classic"))
     ap.add_argument("--bench", help="only this protocol's cases")
+    ap.add_argument("--write", type=Path, metavar="DOC", help="splice the table into DOC (docs/faults.md)")
     args = ap.parse_args()
-    print("| protocol | instrument | phase | fault | outcome | detected after | stage travel after the fault "
-          "| verdict | reason |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    lines = list(HEADER)
+    print("\n".join(HEADER))
     measured, unsafe = 0, []
     with tempfile.TemporaryDirectory() as tmp:
         for protocol, inst, phase, after, over, kind in cases(args.only):
@@ -133,10 +151,14 @@ def main() -> int:
             d = drill(protocol, inst, spec(kind, inst, after), over, tmp)
             v, line = row(protocol, inst, phase, kind, d, blind_of(protocol), args.markdown)
             print(line, flush=True)
+            lines.append(line)
             measured += d.fired is not None
             if v != "ok":
                 unsafe.append(f"{protocol} {inst} {phase} {kind}: {v}")
-    print(f"\n{measured} cases fired; {len(unsafe)} not safe" + "".join(f"\n- {u}" for u in unsafe))
+    summary = f"{measured} cases fired; {len(unsafe)} not safe" + "".join(f"\n- {u}" for u in unsafe)
+    print("\n" + summary)
+    if args.write:
+        splice(args.write, lines + ["", summary])
     if not measured:
         return 2
     return 1 if unsafe else 0

@@ -65,7 +65,9 @@ class VaisalaHMT:
 
     # --- wire ---------------------------------------------------------------------------
     def _line(self, command: str) -> str:
-        self.t.write(command.encode("ascii") + b"\r")
+        frame = command.encode("ascii") + b"\r"
+        self.t.check_quiet(frame)      # a duplicated or late line waiting is a fault, not the answer
+        self.t.write(frame)
         raw = self.t.read_until(b"\n")
         try:
             text = raw.decode("ascii")
