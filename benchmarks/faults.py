@@ -52,7 +52,9 @@ WIRE_CASES = [("pull-off", inst, phase, at, PULL_OFF)
     ("capillary-rise", "tube_stage", "approach", "1.3s", {}),
     ("shock-absorber", "stage_z", "axial approach", "0.2s", {}),
     ("shock-absorber", "stage_x", "radial approach", "3.2s", {}),
-    ("lateral-static", "shift_stage", "shift step", "2.78s", {}),
+    # the second step (10.01 to 10.02 mm): at the first (from 10 mm) a position cut to its
+    # integer millimetre is still the true value
+    ("lateral-static", "shift_stage", "shift step", "5.40s", {}),
     ("contact-angle-hysteresis", "gripper_stage", "reference moves", "1.0s", {}),
     ("gripper-feeding", "gripper_stage", "dip", "1.0s", {}),
 ]

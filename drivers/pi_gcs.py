@@ -15,6 +15,7 @@ ProtocolError naming the instrument, the command and the reply (issue 11).
 """
 from __future__ import annotations
 
+import logging
 import math
 import re
 
@@ -55,6 +56,8 @@ RETRYABLE = frozenset({"POS?", "ONT?", "MOV?", "SVO?", "FRF?", "TMN?", "TMX?", "
                        "VEL?", "#5", "#7"})
 
 #: what the public references leave open; each entry says what this driver does about it
+log = logging.getLogger("capillab")
+
 ASSUMPTIONS = {
     "daisy_single_char": "on a daisy chain a single-character command is sent as "
                          "'<addr> <char>\\n' (MS249E 8.3 requires the address; the LF that ends "
@@ -180,9 +183,10 @@ class PIGCS2:
         self.t.write(raw)
         try:
             return self._read_reply(raw)
-        except InstrumentTimeout:
+        except InstrumentTimeout as exc:
             if not retry:
                 raise
+            log.warning("%s; asked once more", exc)    # recovered, but the operator is told
         self.t.flush()                 # a late first reply must not answer the second query
         self.t.write(raw)
         return self._read_reply(raw)
