@@ -23,6 +23,7 @@ class EventKind(str, Enum):
     STOP_FAILED = "stop-failed"
     INVALID_SAMPLE = "invalid-sample"
     LINK_LOST = "link-lost"
+    DRIVER_WARNING = "driver-warning"     # a driver recovered from a fault (a query asked again)
     RECONNECT = "reconnect"
     TARE = "tare"
     APPROACH = "approach"

@@ -11,7 +11,7 @@ drivers' real bytes) with faults armed on one instrument (simulators/faults.py):
   pull-off (before the approach, mid-approach, mid-retract) and mid-motion elsewhere.
 
 Per case: the outcome, the detection time (from the first fault firing to the run's first
-fault event, simulated seconds) and the stage travel after the fault (from the last position
+fault event or driver warning, simulated seconds) and the stage travel after the fault (from the last position
 recorded before it to where the platform ends, m), checked against the protocol's
 ``max_blind_travel``. A case is unsafe when it completes after a fault that changes data (not
 a late reply within its timeout, not a lost camera frame), or travels further than that.
@@ -94,7 +94,8 @@ def verdict(d, kind: str, blind) -> str:
     if d.fired is None:
         return "never fired"
     if d.status == "completed" and kind not in TOLERATED and f"{d.instrument}:{kind}" not in TOLERATED:
-        return "silent completion"
+        # completing is right only when a driver recovered and the run file says so
+        return "silent completion" if d.noticed is None else "ok (recovered, recorded)"
     if "Traceback" in d.reason or "internal error" in d.reason:
         return "internal error"
     # travel counts on a run the fault stopped (a completed run moved on, as it should)
@@ -155,7 +156,7 @@ def main() -> int:
             print(line, flush=True)
             lines.append(line)
             measured += d.fired is not None
-            if v != "ok":
+            if not v.startswith("ok"):
                 unsafe.append(f"{protocol} {inst} {phase} {kind}: {v}")
     summary = f"{measured} cases fired; {len(unsafe)} not safe" + "".join(f"\n- {u}" for u in unsafe)
     print("\n" + summary)

@@ -307,6 +307,22 @@ def _lost_link(exc: Exception) -> str | None:
     return None
 
 
+class DriverWarnings(logging.Handler):
+    """During a run, the drivers' warnings (logger ``capillab.drivers``: a read-only query
+    asked once more after a timeout, say) become ``driver-warning`` events, so a fault a
+    driver recovered from is in the run file, not only on stderr."""
+
+    def __init__(self, ctx: "RunContext"):
+        super().__init__(logging.WARNING)
+        self.ctx = ctx
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            self.ctx.event(EventKind.DRIVER_WARNING, detail=record.getMessage()[:230])
+        except Exception as exc:   # a warning must never break the run it reports on
+            log.debug("driver warning not recorded: %s", exc)
+
+
 def run_protocol(protocol, ctx: RunContext) -> tuple[str, str]:
     """Run ``protocol.run(ctx)``; returns (status, reason). Never raises for run failures."""
     previous = {}
@@ -325,6 +341,8 @@ def run_protocol(protocol, ctx: RunContext) -> tuple[str, str]:
     lost = None
     ctx.protocol = protocol
     ctx.state = "running"
+    warnings = DriverWarnings(ctx)
+    logging.getLogger("capillab.drivers").addHandler(warnings)
     try:
         if ctx.interlocks.limits:
             ctx.event(EventKind.INTERLOCKS, detail="; ".join(
@@ -347,6 +365,7 @@ def run_protocol(protocol, ctx: RunContext) -> tuple[str, str]:
         status, reason = "failed", f"internal error: {type(exc).__name__}: {exc}"
         log.debug("%s", traceback.format_exc())
     finally:
+        logging.getLogger("capillab.drivers").removeHandler(warnings)
         ctx.watchdog.close()
         if ctx.fail_reason:       # a trip after the protocol's last checkpoint still fails the run
             later = "" if not reason or ctx.fail_reason in reason else f" (then: {reason})"

@@ -93,7 +93,7 @@ def drill(protocol: str, instrument: str, spec, overrides: dict, out_dir: str,
     fired = min((e.t for inj in bench.faults.values() for e in inj.fired), default=None)
     run = read_run(outcome.run_file)
     t0 = float(run.attrs["clock_origin_monotonic"])
-    times = [e.time for e in run.events if e.kind in ("fault", "interlock")]
+    times = [e.time for e in run.events if e.kind in ("fault", "interlock", "driver-warning")]
     noticed = t0 + min(times) if times else None
     first = next(iter(run.streams.values()), None)
     before = 0 if first is None or fired is None else int((first.time < fired - t0).sum())

@@ -56,7 +56,7 @@ RETRYABLE = frozenset({"POS?", "ONT?", "MOV?", "SVO?", "FRF?", "TMN?", "TMX?", "
                        "VEL?", "#5", "#7"})
 
 #: what the public references leave open; each entry says what this driver does about it
-log = logging.getLogger("capillab")
+log = logging.getLogger("capillab.drivers.pi_gcs")   # run events too (daq/engine.py)
 
 ASSUMPTIONS = {
     "daisy_single_char": "on a daisy chain a single-character command is sent as "

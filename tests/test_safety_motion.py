@@ -160,3 +160,17 @@ def test_a_paused_approach_carries_on_from_where_the_stage_halted():
         hit, p = approach_until(ctx, stage, 1.9e-3, 1e-3, 20e-6, crossed, how=Approach((), "", poll=0.01))
     assert "pause" in ctx.recorder.kinds() and "resume" in ctx.recorder.kinds()
     assert hit is None and p == pytest.approx(1.9e-3)
+
+
+@pytest.mark.slow
+def test_a_query_a_driver_recovered_is_recorded_in_the_run_file(tmp_path):
+    """lateral-static watches no stage stream: a position reply cut at its terminator times out
+    and the PI driver asks once more (a good answer, the run completes); the retry is a
+    driver-warning event in the run file, not only a line on stderr."""
+    from capillab.analysis.runfile import read_run
+
+    d = drill("lateral-static", "shift_stage", "truncate@after=5.40s:POS,keep=-1", {}, str(tmp_path))
+    assert d.fired is not None and d.status == "completed", d.reason
+    warnings = [e for e in read_run(d.run_file).events if e.kind == "driver-warning"]
+    assert len(warnings) == 1 and "shift_stage" in warnings[0].detail
+    assert "asked once more" in warnings[0].detail
