@@ -47,7 +47,7 @@ class DiskFull(RunFailed):
 
 def is_enospc(exc: BaseException) -> bool:
     """An OSError or an h5py RuntimeError from a write that found the disk full."""
-    return getattr(exc, "errno", None) == errno.ENOSPC or "No space left" in str(exc)
+    return (isinstance(exc, OSError) and exc.errno == errno.ENOSPC) or "No space left" in str(exc)
 
 
 def free_bytes(path: str | Path) -> int:
@@ -121,7 +121,7 @@ def check_out(out_dir: str | Path, estimate: int, margin: float = MARGIN) -> Non
 def estimate_run_bytes(protocol, settings: dict, bench_raw: dict) -> int:
     """The run file's size, roughly: every stream sampled at the settings' period (or rate)
     for the planned time, the camera frames, the file's own structure."""
-    plan = protocol.plan() if hasattr(protocol, "plan") else None
+    plan = protocol.plan()
     seconds = float(sum(plan)) if plan else UNPLANNED
     period = settings.get("sample_period")
     rate = settings.get("rate")
@@ -134,7 +134,7 @@ def estimate_run_bytes(protocol, settings: dict, bench_raw: dict) -> int:
     streams = len(protocol.streams())
     total = OVERHEAD + seconds * per_second * streams * SAMPLE_BYTES
     images = protocol.images(bench_raw) or {}
-    frames = getattr(protocol, "planned_frames", lambda: None)()
+    frames = protocol.planned_frames()
     for h, w in images.values():
         total += (DEFAULT_FRAMES if frames is None else frames) * h * w * 2
     return int(total)

@@ -41,10 +41,16 @@ class Drill:
 def _axis_of(bench, name: str):
     """The simulated axis behind instrument ``name`` (a served PI or SMC100 controller), or None."""
     from capillab.simulators.kinematics import Axis
+    from capillab.simulators.newport_sim import NewportSMC100Sim
+    from capillab.simulators.pi_sim import PIGCSSim
 
     target = bench.fault_targets().get(name)
-    axis = getattr(getattr(target, "instrument", None), "axis", None)
-    return axis if isinstance(axis, Axis) else None
+    if not any(target is s for s in bench.servers):
+        return None                  # an in-process instrument: no controller, no axis
+    sim = target.instrument
+    if isinstance(sim, (PIGCSSim, NewportSMC100Sim)) and isinstance(sim.axis, Axis):
+        return sim.axis
+    return None
 
 
 def motion_stream(proto_cls, bench, instrument: str) -> tuple[str, str] | None:
@@ -52,7 +58,7 @@ def motion_stream(proto_cls, bench, instrument: str) -> tuple[str, str] | None:
     role whose instrument is a simulated stage, preferring the faulted instrument's own."""
     roles = bench.config.get("roles") or {}
     found = []
-    for stream, role in getattr(proto_cls, "SOURCES", {}).items():
+    for stream, role in proto_cls.SOURCES.items():
         name = roles.get(role)
         if name and _axis_of(bench, name) is not None:
             found.append((stream, name))

@@ -34,6 +34,11 @@ class Protocol:
         settings (daq/progress.py turns it into the time left). None: no plan."""
         return None
 
+    def planned_frames(self) -> int | None:
+        """Camera frames the run will record, from its settings (the run file's size estimate,
+        daq/disk.py); None: not known."""
+        return None
+
     def hold(self, ctx) -> None:
         return None
 
