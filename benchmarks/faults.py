@@ -99,14 +99,19 @@ def verdict(d, kind: str, blind) -> str:
     if "Traceback" in d.reason or "internal error" in d.reason:
         return "internal error"
     # travel counts on a run the fault stopped (a completed run moved on, as it should)
-    if d.status != "completed" and blind is not None and d.travel is not None and d.travel > blind + 2e-6:
+    # plus the slack of the platform behind its encoder: the C-863 leadscrew's 2 um of lost
+    # motion (assumed, analysis/pulloff.py), never more than a tenth of the bound (a piezo
+    # flexure stage has none)
+    if d.status != "completed" and blind is not None and d.travel is not None and \
+            d.travel > blind + min(2e-6, 0.1 * blind):
         return f"travel beyond max_blind_travel {blind * 1e6:g} um"
     return "ok"
 
 
 def row(protocol, inst, phase, kind, d, blind, md) -> tuple[str, str]:
     det = "-" if d.detection is None else f"{d.detection * 1e3:.0f} ms"
-    trav = "-" if d.travel is None else f"{d.travel * 1e6:.1f} um"
+    trav = "-" if d.travel is None else (f"{d.travel * 1e6:.1f} um" if d.travel >= 1e-6
+                                         else f"{d.travel * 1e9:.0f} nm")
     reason = (d.reason.split(";")[0] if md else d.reason)[:100].replace("|", "/")
     v = verdict(d, kind, blind)
     return v, f"| {protocol} | {inst} | {phase} | {kind} | {d.status} | {det} | {trav} | {v} | {reason} |"
