@@ -132,6 +132,9 @@ def cmd_protocols(args) -> int:
                                 break_on_hyphens=False))
         for key, spec in cls.SETTINGS.items():
             print(f"    {key:<20} {_default_text(spec):<22} {readable(spec.help)}")
+            if spec.describe_bound():
+                print(textwrap.fill(f"bound: {readable(spec.describe_bound())}", width=96,
+                                    initial_indent=" " * 48, subsequent_indent=" " * 50))
         print()
     return 0
 

@@ -15,6 +15,7 @@ ProtocolError naming the instrument, the command and the reply (issue 11).
 """
 from __future__ import annotations
 
+import logging
 import math
 import re
 
@@ -55,6 +56,8 @@ RETRYABLE = frozenset({"POS?", "ONT?", "MOV?", "SVO?", "FRF?", "TMN?", "TMX?", "
                        "VEL?", "#5", "#7"})
 
 #: what the public references leave open; each entry says what this driver does about it
+log = logging.getLogger("capillab.drivers.pi_gcs")   # run events too (daq/engine.py)
+
 ASSUMPTIONS = {
     "daisy_single_char": "on a daisy chain a single-character command is sent as "
                          "'<addr> <char>\\n' (MS249E 8.3 requires the address; the LF that ends "
@@ -74,10 +77,25 @@ ASSUMPTIONS = {
     "baudrate": f"{DEFAULT_BAUDRATE} baud on RS-232 (PIPython samples/connect_daisychain.py)",
     "plausibility": "a POS? reply further from the last good one than the fastest commanded VEL "
                     "allows in the time between the two queries, plus following_error (default "
-                    "5 um, assumed), is a ProtocolError (drivers/plausibility.py, issue 24); "
+                    "by model, FOLLOWING_ERRORS: 5 um on a C-863 leadscrew stage, 50 nm on a "
+                    "closed-loop piezo controller, assumed), is a ProtocolError (drivers/plausibility.py, issue 24); "
                     "not checked before the first VEL on a connection, after FRF, or while the "
                     "wave generator runs",
 }
+
+#: the fastest closed-loop velocity of the stage a controller model usually drives, m/s, with
+#: its source; a bench file's ``max_velocity`` replaces it (another stage on the controller)
+MAX_VELOCITY = {
+    "C-863": (25e-3, "the M-126.PD1's 25 mm/s (PI M-126 data sheet figure, not confirmed in public "
+                     "material; max_velocity in the bench file overrides it)"),
+}
+
+#: the following-error allowance of the position plausibility check by controller model, m
+#: (assumed): a DC-motor leadscrew stage lags its profile by micrometres; a piezo stage in
+#: closed loop on its capacitive sensor (E-709/E-712/E-727 with a P-528) by nanometres, and a
+#: 5 um allowance there would let a reading cut to its integer micrometre pass (``1=99.5`` cut
+#: to ``1=99``). A bench file's following_error replaces it.
+FOLLOWING_ERRORS = {"C-863": FOLLOWING_ERROR, "E-709": 50e-9, "E-712": 50e-9, "E-727": 50e-9}
 
 _FLOAT = NUMBER
 
@@ -165,9 +183,10 @@ class PIGCS2:
         self.t.write(raw)
         try:
             return self._read_reply(raw)
-        except InstrumentTimeout:
+        except InstrumentTimeout as exc:
             if not retry:
                 raise
+            log.warning("%s; asked once more", exc)    # recovered, but the operator is told
         self.t.flush()                 # a late first reply must not answer the second query
         self.t.write(raw)
         return self._read_reply(raw)
@@ -337,7 +356,7 @@ class PIGCS2:
             raise LimitError(self.name, f"target {position:.9g} m outside the soft limits "
                              f"[{lo:.9g}, {hi:.9g}] m of axis {axis}", f"MOV {axis} ...")
         if axis == self.axis:
-            self.envelope.moving()
+            self.envelope.moving(position)
         self.send(f"MOV {axis} {position / self.scale:.7f}")
 
     def move_by(self, distance: float, axis=None) -> None:
@@ -349,7 +368,7 @@ class PIGCS2:
             raise LimitError(self.name, f"relative move to {target:.9g} m leaves the soft limits "
                              f"[{lo:.9g}, {hi:.9g}] m", f"MVR {axis} ...")
         if axis == self.axis:
-            self.envelope.moving()
+            self.envelope.moving(target)
         self.send(f"MVR {axis} {distance / self.scale:.7f}")
 
     def position(self, axis=None) -> float:
@@ -371,7 +390,7 @@ class PIGCS2:
     def on_target(self, axis=None) -> bool:
         on = self._flag("ONT?", axis)
         if on and (axis is None or str(axis) == self.axis):
-            self.envelope.still(self._velocity)
+            self.envelope.still(self._velocity, on_target=True)
         return on
 
     def wait_on_target(self, axis=None, timeout: float = 60.0, poll: float = 0.01) -> None:
@@ -395,6 +414,8 @@ class PIGCS2:
     def halt(self, axis=None) -> None:
         """``HLT``: decelerate the axis to a stop (sets error 10, which is read and cleared)."""
         self._clear_stop_error()
+        if axis is None or str(axis) == self.axis:
+            self.envelope.moving(None)     # braking: where it ends is not the old target
         raw = self._frame(f"HLT {self.axis if axis is None else axis}")
         self.t.check_quiet(raw)
         self.t.write(raw)
@@ -558,7 +579,14 @@ def _spec():
         unit_scale: float | None = None
         servo_cycle: Q("s", gt=0) | None = None
         stop_settle: Q("s", gt=0, le=10) = 0.5
-        following_error: Q("m", gt=0, le=1e-3) = FOLLOWING_ERROR
+        following_error: Q("m", gt=0, le=1e-3) | None = None      # None: FOLLOWING_ERRORS by model
+        #: the stage's maximum velocity (default: the model table MAX_VELOCITY)
+        max_velocity: Q("m/s", gt=0, le=1.0) | None = None
+
+    def ratings(config, ratings_of):
+        if config.max_velocity is not None:
+            return {"velocity": (config.max_velocity, "the bench file's max_velocity")}
+        return {"velocity": MAX_VELOCITY[config.model]} if config.model in MAX_VELOCITY else {}
 
     def build(config, name, deps, env):
         transport = open_transport(config.url, name=name, timeout=config.timeout)
@@ -566,14 +594,15 @@ def _spec():
             return PIGCS2(transport, name=name, model=config.model, axis=config.axis,
                           address=config.address, unit_scale=config.unit_scale,
                           servo_cycle=config.servo_cycle, stop_settle=config.stop_settle,
-                          following_error=config.following_error)
+                          following_error=config.following_error or FOLLOWING_ERRORS.get(config.model,
+                                                                                        FOLLOWING_ERROR))
         except Exception:
             transport.close()
             raise
 
     return DriverSpec("pi-gcs2", PIGCS2Config, build,
                       (Positioner, Referenceable, Servoed, Stoppable, EmergencyStoppable, TravelLimited),
-                      simulator="pi-c863", stop_rank=STOP_STAGE,
+                      simulator="pi-c863", stop_rank=STOP_STAGE, ratings=ratings,
                       description="PI GCS 2.0 controller (C-863 Mercury, E-709/E-712/E-727)")
 
 
