@@ -29,6 +29,12 @@ def format_value(value, units: str = "", std: float | None = None, digits: int =
         return _compound(x, units, std, digits)
     if units not in PREFIXABLE or x == 0:
         return _join(x, std, units, digits)
+    if units == "s" and abs(x) >= 1e3:       # long durations in hours and days, not ks and Ms
+        for k, u in ((86400.0 * 2, "d"), (3600.0, "h")):
+            if abs(x) >= k:
+                k = 86400.0 if u == "d" else k
+                return _join(x / k, None if std is None else std / k, u, digits)
+        return _join(x, std, "s", digits)
     if units == "kg":                        # grams read better
         x, units, std = x * 1e3, "g", (None if std is None else std * 1e3)
     if units == "m^3":

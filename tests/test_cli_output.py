@@ -30,12 +30,15 @@ _FLOAT = re.compile(r"(?<![\w.])[-+]?(\d+\.\d+)(?![\w.])")
 #: std written to its value's decimals (``1.99999 +- 0.00001 um``) is not one
 _TINY = re.compile(r"(?<![\w.])(?<!\+- )[-+]?0\.000\d")
 _NAN = re.compile(r"\bnan\b", re.IGNORECASE)
+#: a run's uid: hexadecimal groups, not numbers (its "7e85" is no exponent)
+_UUID = re.compile(r"\b[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}\b", re.IGNORECASE)
 
 
 def unreadable(text: str) -> list[str]:
     """Every place in ``text`` that breaks the rules, as ``line: what``."""
     bad = []
     for line in text.splitlines():
+        line = _UUID.sub("<uid>", line)
         for m in _SCI.finditer(line):
             bad.append(f"{line!r}: {m.group()} in scientific notation")
         for m in _FLOAT.finditer(line):
@@ -53,6 +56,7 @@ def test_the_scanner_finds_what_it_is_for():
     assert unreadable("gap: [7e-05, 7.999999999999999e-05] m")
     assert unreadable("force -0.0002961 outside")
     assert unreadable("rupture distance nan um")
+    assert not unreadable("uid: 2e2e43e3-7e85-43be-af58-6ce928f293c2")
     assert unreadable("at stage 0.005179186 m")
     assert not unreadable("293.19 +- 8.91 uN, capillab 0.1.0, xarray 2026.9.0, uid 34d30e0e-88d8, 5.1795 mm")
 

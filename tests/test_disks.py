@@ -36,8 +36,8 @@ def test_check_a_misspelt_simulated_bench_exits_2_with_the_names():
     code, _, err = run_cli("check", "--sim", "pul-off")
     assert code == 2
     (line,) = problem_lines(err)
-    assert "unknown simulated bench or instrument 'pul-off' (did you mean 'pull-off'?)" in line
-    assert "known: pull-off, harmonic" in line
+    assert "--sim: unknown simulated bench 'pul-off' (did you mean 'pull-off'?" in line
+    assert "'capillab sim list' lists them" in line
 
 
 def test_out_read_only_exits_2(tmp_path, monkeypatch, capsys):

@@ -19,14 +19,14 @@ def run_cli(*args, timeout=120):
 
 
 @pytest.mark.parametrize("setting, names", [
-    ("retract_speed=1e9m/s", ("settings.retract_speed", "1e+09 m/s", "<= 0.1 m/s")),
+    ("retract_speed=1e9m/s", ("settings.retract_speed", "1 Gm/s", "<= 100 mm/s")),
     ("cycles=1e9", ("settings.cycles", "1e+09", "<= 10000")),
     ("cycles=1000000000000", ("settings.cycles", "1e+12", "<= 10000")),
-    ("dwell=1year", ("settings.dwell", "3.15576e+07 s", "<= 86400 s")),
-    ("force_limit=1kN", ("settings.force_limit", "1000 N", "<= 10 N")),
+    ("dwell=1year", ("settings.dwell", "365.25 d", "<= 24 h")),
+    ("force_limit=1kN", ("settings.force_limit", "1 kN", "<= 10 N")),
     # the instruments' own: the C-863's stage and the beam's range on the simulated bench
-    ("travel_speed=30mm/s", ("settings.travel_speed", "0.03 m/s", "<= 0.025 m/s", "maximum velocity")),
-    ("force_limit=6mN", ("settings.force_limit", "0.006 N", "<= 0.005 N", "force rating", "LK-G10")),
+    ("travel_speed=30mm/s", ("settings.travel_speed", "30 mm/s", "<= 25 mm/s", "maximum velocity")),
+    ("force_limit=6mN", ("settings.force_limit", "6 mN", "<= 5 mN", "force rating", "LK-G10")),
 ])
 def test_unbounded_settings_exit_2_before_anything_opens(tmp_path, setting, names):
     out = tmp_path / "runs"
@@ -86,4 +86,4 @@ def test_protocols_lists_each_bound_with_its_reason():
     assert code == 0
     text = " ".join(out.split())
     assert "bound: <= 10000: about a day of cycles" in text
-    assert "bound: <= 86400 s: longer than a day is a unit slip" in text
+    assert "bound: <= 24 h: longer than a day is a unit slip" in text
