@@ -6,6 +6,15 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
+# cf_units sets LC_NUMERIC to "C" while it loads UDUNITS-2 and then restores what
+# locale.getlocale() reports; once Qt has set the locale from LANG=C.UTF-8, Python 3.11 reports
+# that as en_US.UTF-8, which a minimal machine lacks, and the import fails. Loaded first, before
+# any window, it sees the C locale and restores it.
+try:
+    import cf_units  # noqa: F401
+except ImportError:
+    pass
+
 
 @pytest.fixture
 def simulated_time():
