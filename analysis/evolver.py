@@ -348,6 +348,20 @@ def _pad_expr(solid, L: float) -> tuple[str, str]:
     return f"{a}*{clip.format('cos(p1)')}", f"{a}*{clip.format('sin(p1)')}"
 
 
+def _band_faces(lines: list, vid, rows, n: int, e, k: int, tail: str = "") -> int:
+    """Two triangles per quadrilateral between vertex rows j and j + 1 of ``vid`` for j in
+    ``rows`` (``n`` around), appended to ``lines`` as Evolver faces from id ``k`` (oriented
+    edges by ``e``, each face ending in ``tail``); returns the next face id."""
+    for j in rows:
+        for i in range(n):
+            a, b = vid[j, i], vid[j, (i + 1) % n]
+            c, d = vid[j + 1, (i + 1) % n], vid[j + 1, i]
+            lines.append(f"{k} {e(a, b)} {e(b, c)} {e(c, a)}{tail}")
+            lines.append(f"{k + 1} {e(a, c)} {e(c, d)} {e(d, a)}{tail}")
+            k += 2
+    return k
+
+
 def datafile(bridge: Bridge, schedule: Schedule = Schedule(),
              fd: tuple[str, ...] = ()) -> tuple[str, str, float]:
     """The Evolver datafile, the command script and the length unit L.
@@ -465,14 +479,7 @@ def datafile(bridge: Bridge, schedule: Schedule = Schedule(),
         return str(eid[a, b]) if (a, b) in eid else f"-{eid[b, a]}"
 
     lines += ["", "faces"]
-    k = 1
-    for j in range(m):
-        for i in range(n):
-            a, b = vid[j, i], vid[j, (i + 1) % n]
-            c, d = vid[j + 1, (i + 1) % n], vid[j + 1, i]
-            lines.append(f"{k} {e(a, b)} {e(b, c)} {e(c, a)}")
-            lines.append(f"{k + 1} {e(a, c)} {e(c, d)} {e(d, a)}")
-            k += 2
+    k = _band_faces(lines, vid, range(m), n, e, 1)
     dens = f" density {_f(1.0)}" if G > 0 else ""
     lines += ["", "bodies", f"1 {' '.join(str(f) for f in range(1, k))} volume {_f(V)}{dens}", ""]
     return "\n".join(lines) + "\n", _script(schedule, fd, isinstance(upper, Pad)), L
@@ -571,15 +578,9 @@ def _tip_mesh(rings, apex, n, m, cap_tension, bridge, V, L) -> list[str]:
         return str(eid[a, b]) if (a, b) in eid else f"-{eid[b, a]}"
 
     lines += ["", "faces"]
-    k, cap = 1, f" constraint 20 tension {_f(cap_tension)}"
-    for j in range(m + 1):
-        tail = cap if j == m else ""
-        for i in range(n):
-            a, b = vid[j, i], vid[j, (i + 1) % n]
-            c, d = vid[j + 1, (i + 1) % n], vid[j + 1, i]
-            lines.append(f"{k} {e(a, b)} {e(b, c)} {e(c, a)}{tail}")
-            lines.append(f"{k + 1} {e(a, c)} {e(c, d)} {e(d, a)}{tail}")
-            k += 2
+    cap = f" constraint 20 tension {_f(cap_tension)}"
+    k = _band_faces(lines, vid, range(m), n, e, 1)
+    k = _band_faces(lines, vid, range(m, m + 1), n, e, k, cap)
     for i in range(n):
         a, b = vid[m + 1, i], vid[m + 1, (i + 1) % n]
         lines.append(f"{k} {e(a, b)} {e(b, centre)} {e(centre, a)}{cap}")
