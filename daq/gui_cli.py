@@ -45,6 +45,9 @@ def cmd_gui(args) -> int:
         raise ConfigError("--sim and --bench: give one (the simulated bench, or a bench file)")
     if not args.sim and not args.bench:
         raise ConfigError("give --bench FILE for real instruments, or --sim for the simulated bench")
+    if args.quit_when_done and not args.autostart:
+        # nothing would ever be done: the window would wait for a Start that no one presses
+        raise ConfigError("--quit-when-done: goes with --autostart (a run that is never started never ends)")
     overrides = parse_set_options(args.set)
     cls = load_protocol(args.protocol)
     resolve_settings(cls.SETTINGS, overrides, complete=False)   # as 'capillab run' checks them
@@ -96,7 +99,7 @@ def add_parser(sub) -> None:
                    help="with --sim: the simulated bench's pace, 1 (real time, the default), 10, or max "
                         "(as fast as the computer allows); a busy computer makes it fall behind, never trip")
     g.add_argument("--quit-when-done", action="store_true",
-                   help="close when the run ends; exit code as 'capillab run'")
+                   help="with --autostart: close when the run ends; exit code as 'capillab run'")
     g.add_argument("--screenshot", metavar="FILE.png", help="save the window just before it closes")
     g.set_defaults(func=cmd_gui)
 

@@ -80,6 +80,10 @@ def test_gui_refuses_bad_settings_before_any_window():
     r = subprocess.run([sys.executable, "-m", "capillab.daq.cli", "watch", "/nonexistent.h5"],
                        capture_output=True, text=True, env=env, timeout=60)
     assert r.returncode == 2 and "no such file" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "capillab.daq.cli", "gui", "--sim", "--quit-when-done"],
+                       capture_output=True, text=True, env=env, timeout=60)
+    assert r.returncode == 2 and "--quit-when-done: goes with --autostart" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
 
 
 def _finished_pull_off(path):
