@@ -350,10 +350,16 @@ def run_protocol(protocol, ctx: RunContext) -> tuple[str, str]:
     ctx.state = "running"
     warnings = DriverWarnings(ctx)
     logging.getLogger("capillab.drivers").addHandler(warnings)
+    def record_interlocks():
+        # the whole set each time a limit is added (the protocol adds its own as it starts):
+        # the file's last interlocks event is what guarded the run
+        ctx.event(EventKind.INTERLOCKS, detail="; ".join(
+            f"{s} {', '.join(d)}" for s, d in ctx.interlocks.describe(ctx.stream_units()).items())[:230])
+
     try:
         if ctx.interlocks.limits:
-            ctx.event(EventKind.INTERLOCKS, detail="; ".join(
-                f"{s} {', '.join(d)}" for s, d in ctx.interlocks.describe(ctx.stream_units()).items())[:230])
+            record_interlocks()
+        ctx.interlocks.on_change = record_interlocks
         ctx.event(EventKind.START, detail=protocol.NAME)
         protocol.run(ctx)
         ctx.event(EventKind.END)
@@ -372,6 +378,7 @@ def run_protocol(protocol, ctx: RunContext) -> tuple[str, str]:
         status, reason = "failed", f"internal error: {type(exc).__name__}: {exc}"
         log.debug("%s", traceback.format_exc())
     finally:
+        ctx.interlocks.on_change = None
         logging.getLogger("capillab.drivers").removeHandler(warnings)
         ctx.watchdog.close()
         if ctx.fail_reason:       # a trip after the protocol's last checkpoint still fails the run

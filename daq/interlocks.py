@@ -35,8 +35,13 @@ class Interlocks:
     def __init__(self):
         self.limits: dict[str, list[Limit]] = {}
 
+    #: called after each added limit (the engine records the set in the run file)
+    on_change = None
+
     def add(self, stream: str, low: float | None = None, high: float | None = None, source: str = "") -> None:
         self.limits.setdefault(stream, []).append(Limit(stream, low, high, source))
+        if self.on_change is not None:
+            self.on_change()
 
     def add_from_config(self, table: dict, units: dict[str, str]) -> None:
         for stream, spec in (table or {}).items():

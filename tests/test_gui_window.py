@@ -131,6 +131,10 @@ def test_review_opens_a_finished_file(qtbot, tmp_path):
     assert win.stream_plots.width() + win.tabs.width() <= win.width()
     assert win.runs.rowCount() == 1 and win.runs.item(0, 2).text() == "completed"
     assert win.exit_code == 0
+    # no emergency stop over a file; its settings readable, in the protocol's order
+    assert not win.estop_button.isVisibleTo(win)
+    shown = win.form_area.widget().text()
+    assert "cycles = 1" in shown
     shot = tmp_path / "review.png"
     win.save_screenshot(shot)
     assert shot.stat().st_size > 10_000

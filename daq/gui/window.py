@@ -467,7 +467,8 @@ class MainWindow(QtWidgets.QMainWindow):
                                        + (" (simulated bench)" if run.meta("simulated") else ""))
         self.form = None
         self.form_area.setWidget(QtWidgets.QLabel("review mode: settings of the run\n\n" + "\n".join(
-            f"{k} = {v}" for k, v in (run.meta("settings", {}) or {}).items())))
+            _recorded_settings(run.meta("settings", {}) or {}, self.protocol_cls))))
+        self.estop_button.setVisible(False)          # nothing moves while a file is reviewed
         self.protocol_box.setCurrentText(run.protocol)
         self._make_protocol_plot(run.meta("settings", {}) or {})
         if run.results:
@@ -498,7 +499,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.bench_panel.title.setText(title)
         self.bench_panel.show_identities(run.meta("instruments", {}) or {})
         limits = [e.detail for e in run.events if e.kind == "interlocks"]
-        self.bench_panel.limits.setText("interlocks: " + (limits[0] if limits else "none recorded"))
+        self.bench_panel.limits.setText("interlocks: " + (readable(limits[-1]) if limits else "none recorded"))
 
     def _review_status(self) -> None:
         run = self.source.run
@@ -626,3 +627,21 @@ class MainWindow(QtWidgets.QMainWindow):
         gc.collect()                       # here, in the GUI thread, before the collector is back
         gc.enable()
         event.accept()
+
+
+def _recorded_settings(settings: dict, protocol_cls) -> list[str]:
+    """``key = value unit`` lines of a run's recorded settings, in its protocol's order (the
+    live window's form order) and readable (SI prefixes), then any key the protocol no longer
+    has."""
+    from capillab.daq.quantity_text import format_value
+
+    specs = getattr(protocol_cls, "SETTINGS", {}) or {}
+    keys = [k for k in specs if k in settings] + [k for k in settings if k not in specs]
+    lines = []
+    for k in keys:
+        v, spec = settings[k], specs.get(k)
+        unit = getattr(spec, "unit", "") or ""
+        text = format_value(v, unit) if isinstance(v, (int, float)) and not isinstance(v, bool) and unit \
+            else str(v)
+        lines.append(f"{k} = {text}")
+    return lines
