@@ -588,8 +588,11 @@ class MainWindow(QtWidgets.QMainWindow):
         for e in new:
             if e.kind in TRIP_KINDS and not self._trip_shown:
                 self._trip_shown = True
-                self.stream_plots.show_trip(e.time, f"{e.kind}: {readable(e.detail)}")
-                self.banner.setText(f"TRIP at t = {e.time:.3f} s: {e.kind}: {readable(e.detail)}")
+                # the engine's reason often starts with its kind ("interlock: force ..."): once
+                detail = readable(e.detail)
+                what = detail if detail.startswith(f"{e.kind}:") else f"{e.kind}: {detail}"
+                self.stream_plots.show_trip(e.time, what)
+                self.banner.setText(f"TRIP at t = {e.time:.3f} s: {what}")
                 self.banner.setToolTip(readable(e.detail))
                 self.banner.setStyleSheet("background: #d00000; color: white; font-weight: bold; padding: 2px;")
             elif e.kind == "pause":
