@@ -638,12 +638,12 @@ def _recorded_settings(settings: dict, protocol_cls) -> list[str]:
     has."""
     from capillab.daq.quantity_text import format_value
 
-    specs = getattr(protocol_cls, "SETTINGS", {}) or {}
+    specs = protocol_cls.SETTINGS if protocol_cls is not None else {}
     keys = [k for k in specs if k in settings] + [k for k in settings if k not in specs]
     lines = []
     for k in keys:
         v, spec = settings[k], specs.get(k)
-        unit = getattr(spec, "unit", "") or ""
+        unit = (spec.unit if spec is not None else "") or ""
         text = format_value(v, unit) if isinstance(v, (int, float)) and not isinstance(v, bool) and unit \
             else str(v)
         lines.append(f"{k} = {text}")
