@@ -21,6 +21,12 @@ import time
 
 END = "# end of bench file"
 
+#: a served bench keeps the wall clock: a protocol whose default runs for hours gets a short run
+WALL_CLOCK_SETTINGS = {
+    "granular-evaporation": ["--set", "duration=90s", "--set", "mass_interval=5s",
+                             "--set", "frame_interval=15s", "--set", "settle=1s"],
+}
+
 
 def cli(*args, timeout=600):
     return subprocess.run([sys.executable, "-m", "capillab.daq.cli", *args], capture_output=True, text=True,
@@ -54,7 +60,12 @@ def one(protocol: str, bench: str, idle: float, folder: str) -> bool:
                   f"{(check.stdout + check.stderr).strip().splitlines()[-1][:100]}")
             return False
         t0 = time.monotonic()
-        run = cli("run", protocol, "--bench", path, "--yes", "--json", "--out", folder)
+        try:
+            run = cli("run", protocol, "--bench", path, "--yes", "--json", "--out", folder,
+                      *WALL_CLOCK_SETTINGS.get(protocol, []))
+        except subprocess.TimeoutExpired as exc:
+            print(f"{protocol:30s} {bench:26s} run FAILED: no end within {exc.timeout:g} s")
+            return False
         wall = time.monotonic() - t0
         try:
             out = json.loads(run.stdout)
