@@ -1,3 +1,4 @@
+import inspect
 import os
 import sys
 from pathlib import Path
@@ -104,8 +105,9 @@ def pytest_collection_modifyitems(config, items):
         for name in info.names_closure:
             defs = info.name2fixturedefs.get(name) or ()
             for d in defs[-1:]:
-                where = Path(getattr(d.func, "__code__", None).co_filename) if hasattr(d.func, "__code__") else None
-                if d.scope in ("module", "session") and where is not None and TESTS in where.parents:
+                source = inspect.getsourcefile(d.func) if d.scope in ("module", "session") else None
+                where = Path(source) if source else None
+                if where is not None and TESTS in where.parents:
                     groups.append((d.scope, f"{d.scope}:{where.name}:{name}" if d.scope == "session"
                                    else f"module:{item.module.__name__}"))
         if groups:
