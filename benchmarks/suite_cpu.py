@@ -62,6 +62,9 @@ def main() -> int:
     ap.add_argument("paths", nargs="*", default=["tests"])
     ap.add_argument("--top", type=int, default=25, help="files to list (default 25)")
     ap.add_argument("--tests", type=int, default=0, help="also list the N dearest tests")
+    ap.add_argument("--waits", type=int, default=0,
+                    help="also list the N tests that wait longest (wall time beyond their CPU)")
+    ap.add_argument("--keep", type=Path, help="write every test's row (nodeid, own, kids, wall) here as JSON")
     ap.add_argument("-n", dest="workers", default="0", help="xdist workers (default 0: serially)")
     args = ap.parse_args()
     out = Path(tempfile.mkdtemp()) / "cpu.json"
@@ -75,6 +78,8 @@ def main() -> int:
     if not rows:
         print("suite_cpu: no test ran", file=sys.stderr)
         return 1
+    if args.keep:
+        args.keep.write_text(json.dumps(rows))
     by_file: dict[str, list[float]] = defaultdict(lambda: [0.0, 0.0, 0.0, 0])
     for nodeid, own, kids, w in rows:
         f = by_file[nodeid.split("::")[0]]
@@ -90,6 +95,12 @@ def main() -> int:
         print(f"\n{'test':100s} {'cpu s':>8s}")
         for nodeid, own, kids, _w in sorted(rows, key=lambda r: -(r[1] + r[2]))[:args.tests]:
             print(f"{nodeid[:100]:100s} {own + kids:8.1f}")
+    if args.waits:
+        print(f"\n{'test':100s} {'wait s':>8s}")
+        for nodeid, own, kids, w in sorted(rows, key=lambda r: -(r[3] - r[1] - r[2]))[:args.waits]:
+            print(f"{nodeid[:100]:100s} {w - own - kids:8.1f}")
+        waited = sum(max(0.0, r[3] - r[1] - r[2]) for r in rows)
+        print(f"waiting in all: {waited:.0f} s")
     print(f"{len(rows)} tests in {len(by_file)} files: {total:.0f} s of CPU "
           f"({total / 60:.1f} min; two balanced workers: {total / 120:.1f} min), {wall:.0f} s wall "
           f"with {args.workers} workers")
