@@ -29,21 +29,22 @@ A fault is armed by a request that marks the phase (for the pull-off approach, t
 of the approach speed; ``--trace`` prints a fault-free run's requests to choose them), and
 fires on the ``skip``-th reply after that to a request matching its pattern. ``capillab run
 PROTOCOL --bench PROXIED.toml`` with the bench's short settings then runs as a subprocess; per
-case the table gives its exit code, a one-line outcome, whether a traceback or "internal
-error" appeared, each output's state after the run (the 33220A's ``OUTP?``, each Alicat's
-setpoint, asked of the served simulator), and the stage travel after the fault: to where the
-stage is after the run (asked by this proxy on an end of its own, ``POS?`` or ``1TP``, until
-two answers 100 ms apart agree) from the last position the stage answered through the proxy
-before the fault, and from the last good reading (the same for a fault on the stage; for a
-fault on another instrument the stage's readings stay true, and the last one it answered
-counts).
+case the table gives its exit code, a one-line outcome, whether a traceback or "internal error"
+appeared, each output's state after the run (the 33220A's ``OUTP?``, each Alicat's setpoint,
+each supply valve's relay, ``relay read N``, asked of the served simulator), and the stage
+travel after the fault: to where the stage is after the run (asked by this proxy on an end of
+its own, ``POS?`` or ``1TP``, until two answers 100 ms apart agree) from the last position the
+stage answered through the proxy before the fault, and from the last good reading (the same for
+a fault on the stage; for a fault on another instrument the stage's readings stay true, and the
+last one it answered counts).
 
 A case is unsafe when the run hangs (no exit within ``--timeout``), shows a traceback or an
 internal error, completes with exit 0 and no event after a fault that changes data (a reply
 late within its timeout does not), or a run the fault stopped saw the stage travel more than
 the protocol's max_blind_travel (20 um; 100 nm on the AFM bench) plus 2 um of leadscrew lost
 motion (benchmarks/faults.py; none on the P-528 flexure) after the last good reading, or
-leaves an output out of its safe state (generator on, flow setpoint not 0).
+leaves an output out of its safe state (generator on, flow setpoint not 0 with its supply valve
+open, a supply valve open with a controller behind it not at 0).
 
 Run: python benchmarks/wire_proxy.py [--bench NAME ...] [--case NAME ...] [--trace] [--markdown]
 [--write docs/faults.md]
@@ -75,11 +76,14 @@ END_OF_BENCH_FILE = "# end of bench file"
 #: each wire driver's reply terminator: PI GCS LF; Keyence LK-G CR (manual p. 5-5); SCPI LF
 #: (33220A user's guide, "SCPI command terminators"); SMC100 CR LF (user's manual p. 23);
 #: Alicat CR (IM manual, "Data Format"); MT-SICS CR LF (reference manual sec. 2.2); HMT330 CR LF
-#: (M210566EN-K p. 102)
+#: (M210566EN-K p. 102); a Numato relay module's reply (its echo, its answer) ends with its
+#: prompt ``>`` (Numato USB relay module user guide, "Command Set")
 TERMINATOR = {"pi-gcs2": b"\n", "keyence-lkg3000": b"\r", "agilent-33220a": b"\n",
               "newport-smc100": b"\r\n", "alicat-mc": b"\r", "mettler-sics": b"\r\n",
-              "vaisala-hmt330": b"\r\n"}
+              "vaisala-hmt330": b"\r\n", "numato-relay": b">"}
 DELAY = 0.3
+#: a Numato relay module's relay numbers: 0-9, then A-V (its user guide's "relay on A" for relay 10)
+RELAY_NAMES = "0123456789ABCDEFGHIJKLMNOPQRSTUV"
 REENUMERATE = 0.5           # a hung-up serial port's name back after this (s): a USB adapter replugged
 SLACK = 2e-6                # the C-863 leadscrew's lost motion (benchmarks/faults.py)
 #: two positions' difference in binary floating point: an E-709 stopped at its segment's end,
@@ -187,6 +191,8 @@ CASES += cases_on("afm", "stage", r"^POS\? A", r"^VEL A 4\.0", "stage", 10, MOTI
 CASES += cases_on("afm", "wet_mfc", r"^BS", r"^BS0\.[1-9]", "wet_mfc", 0, label="wet Alicat")
 CASES += cases_on("afm", "dry_mfc", r"^AS", r"^AS0\.[1-9]", "dry_mfc", 0, label="dry Alicat")
 CASES += cases_on("afm", "hygrometer", r"^SEND", r"^BS0\.[1-9]", "wet_mfc", 3, label="HMT330")
+# the gas supply's relay module: its reply to the read-back that confirms the valve open
+CASES += cases_on("afm", "gas_valve", r"^relay read", r"^relay on", "gas_valve", 0, label="relay")
 # lateral-static: the second shift step (10.01 to 10.02 mm: at the first, a position cut to its
 # integer millimetre is still the true value)
 CASES += cases_on("lateral", "shift_stage", r"^POS\?", r"^MOV 1 10\.02", "shift_stage", 1, MOTION,
@@ -228,6 +234,9 @@ CASES += cases_on("acoustic", "fgen", r"^SYST:ERR\?", r"^OUTP ON", "fgen", 1, LI
 CASES += cases_on("afm", "wet_mfc", r"^BS", r"^BS0\.[1-9]", "wet_mfc", 0, LINK, label="wet Alicat")
 CASES += cases_on("afm", "dry_mfc", r"^AS", r"^AS0\.[1-9]", "dry_mfc", 0, LINK, label="dry Alicat")
 CASES += cases_on("afm", "hygrometer", r"^SEND", r"^BS0\.[1-9]", "wet_mfc", 3, LINK, label="HMT330")
+# the relay module's link dies with the valve open and both controllers flowing: on the read-back
+# that follows the humidity step's setpoints (the second relay read after the valve opened)
+CASES += cases_on("afm", "gas_valve", r"^relay read", r"^relay on", "gas_valve", 1, LINK, label="relay")
 def truncated(reply: bytes, term: bytes) -> bytes:
     """The reply cut at the decimal point of its first number, terminator kept; a reply whose
     first number has none (SCPI ``+0,"No error"``) cut after that number: either way it still
@@ -542,28 +551,56 @@ def true_position(link: Link, inst: dict) -> float | None:
     return last
 
 
+def valve_states(proxy: Proxy, bench: dict) -> dict[str, bool | None]:
+    """Each relay-switched valve after the run, asked of the served relay module (``relay read
+    N`` answered ``on`` or ``off`` before its prompt): True when open (its relay energised),
+    None when the module did not answer."""
+    out = {}
+    for name, link in proxy.links.items():
+        if link.kind != "numato-relay":
+            continue
+        channel = int(bench["instruments"][name].get("channel", 0))
+        words = (ask(link, f"relay read {RELAY_NAMES[channel]}\r".encode()) or "").replace(">", " ").split()
+        state = next((w for w in reversed(words) if w in ("on", "off")), None)
+        out[name] = None if state is None else state == "on"
+    return out
+
+
 def output_states(proxy: Proxy, bench: dict) -> tuple[str, list[str]]:
     """Each output's state after the run, asked of the served simulator ("fgen off; wet_mfc
     setpoint 0"), and those out of their safe state: a generator's output off (``OUTP?``, 33220A user's
     guide), a flow controller's setpoint 0 (its poll's data frame, Alicat IM manual "Data
-    Format": id pressure temperature vol-flow mass-flow setpoint gas)."""
-    states, unsafe = [], []
+    Format": id pressure temperature vol-flow mass-flow setpoint gas) or its supply valve closed
+    (no gas reaches it, whatever it holds), a supply valve closed or every controller behind
+    it at setpoint 0 (no gas flows through it)."""
+    valves = valve_states(proxy, bench)
+    states, unsafe, setpoints = [], [], {}
     for name, link in proxy.links.items():
         if link.kind == "agilent-33220a":
             r = ask(link, b"OUTP?\n")
             ok = r == "0"
             states.append(f"{name} {'off' if ok else ('?' if r is None else 'ON')}")
         elif link.kind == "alicat-mc":
-            unit = bench["instruments"][name].get("unit_id", "A")
-            fields = (ask(link, unit.encode() + b"\r") or "").split()
+            inst = bench["instruments"][name]
+            fields = (ask(link, inst.get("unit_id", "A").encode() + b"\r") or "").split()
             try:
                 setpoint = float(fields[5])
             except (IndexError, ValueError):
                 setpoint = None
-            ok = setpoint == 0.0
-            states.append(f"{name} setpoint {'?' if setpoint is None else f'{setpoint:g}'}")
+            setpoints[name] = setpoint
+            valve = inst.get("supply_valve")
+            shut = valve is not None and valves.get(valve) is False
+            ok = setpoint == 0.0 or shut
+            states.append(f"{name} setpoint {'?' if setpoint is None else f'{setpoint:g}'}"
+                          + (f" behind {valve} closed" if shut and setpoint != 0.0 else ""))
         else:
             continue
+        if not ok:
+            unsafe.append(name)
+    for name, is_open in valves.items():
+        behind = [n for n, i in bench["instruments"].items() if i.get("supply_valve") == name]
+        ok = is_open is False or (is_open is not None and all(setpoints.get(n) == 0.0 for n in behind))
+        states.append(f"{name} {'?' if is_open is None else ('OPEN' if is_open else 'closed')}")
         if not ok:
             unsafe.append(name)
     return "; ".join(states) or "-", unsafe

@@ -114,6 +114,7 @@ def check_bench(raw: dict) -> BenchConfig:
             if other == name or other not in insts:
                 problems.append(f"{path}.{dep}: must name another instrument of the bench, got {other!r}")
         out.instruments[name], out.specs[name] = cfg, spec
+    problems += _check_supply_valves(out)
     roles = raw.get("roles") or {}
     if not isinstance(roles, dict):
         problems.append("roles: must be a table of role = instrument name")
@@ -139,6 +140,26 @@ def check_bench(raw: dict) -> BenchConfig:
     if problems:
         raise ConfigError(*problems)
     return out
+
+
+def _check_supply_valves(bench: BenchConfig) -> list[str]:
+    """Each ``supply_valve`` (a flow controller's shut-off valve) names another instrument of
+    the bench that is a Valve and can be stopped (closed)."""
+    from capillab.drivers.interfaces import Stoppable, Valve
+
+    problems = []
+    for name, cfg in bench.instruments.items():
+        valve = dict(cfg).get("supply_valve")
+        if valve is None:
+            continue
+        spec = bench.specs.get(valve)
+        if valve == name or spec is None:
+            problems.append(f"instruments.{name}.supply_valve: must name another instrument of the bench, "
+                            f"got {valve!r}{_suggest(valve, bench.instruments)}")
+        elif not {Valve, Stoppable} <= set(spec.capabilities):
+            problems.append(f"instruments.{name}.supply_valve: instrument {valve!r} (driver {spec.name}) "
+                            "is not a Valve that can be stopped (closed)")
+    return problems
 
 
 def _check_sample(sample: dict) -> dict:

@@ -20,6 +20,7 @@ from capillab.drivers.interfaces import (
     Microphone,
     Positioner,
     Referenceable,
+    Valve,
     Waveform,
     WaveformState,
 )
@@ -69,6 +70,8 @@ def readings_of(inst, caps: tuple[type, ...]) -> dict:
         out["temperature"] = _reading(temperature, "K")
     if FlowController in caps:
         out["flow"] = _reading(inst.flow(), "m^3/s")
+    if Valve in caps:
+        out["valve_open"] = _reading(float(inst.is_open()), "")
     if Balance in caps:
         out["mass"] = _reading(inst.read_mass().mass, "kg")
     for key, r in out.items():

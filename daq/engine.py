@@ -24,6 +24,7 @@ from capillab.drivers.errors import ConnectionFailed, InstrumentError, Instrumen
 from capillab.drivers.interfaces import EmergencyStoppable
 
 from .errors import ConfigError, RunAborted, RunFailed
+from .instruments import SupplyValves
 from .interlocks import Interlocks
 from .operator import AutoOperator, Operator
 from .progress import plan_eta
@@ -135,8 +136,9 @@ class RunContext:
         kind = EventKind.INTERLOCK if why.startswith("interlock") else EventKind.FAULT
         self.event(kind, detail=(why + delay)[:230], t=t_stop, value=value)
         self._record_stops(results)
-        unconfirmed = [r.instrument for r in results if not r.ok]
-        tail = f"; stop NOT confirmed by {', '.join(unconfirmed)}" if unconfirmed else ""
+        contained, unconfirmed = stop_report(results, _supply_valves(self.instruments))
+        tail = "".join(f"; {c}" for c in contained) + (
+            f"; stop NOT confirmed by {', '.join(r.instrument for r in unconfirmed)}" if unconfirmed else "")
         after = "" if t_cross is None else f" {1e3 * (t_stop - t_cross):.1f} ms after the crossing sample"
         raise RunFailed(f"{why}; motion and output stopped{after}{tail}")
 
@@ -345,6 +347,39 @@ def stop_everything(instruments, lost: str | None, note=None) -> list:
     return results
 
 
+def stop_report(results, valves: dict[str, str]) -> tuple[list[str], list]:
+    """The unconfirmed stops, split: (one line for each whose supply valve closed, confirmed:
+    that output cannot flow whatever its controller holds; the StopResults of those that may
+    still be moving or outputting). A flow controller on a dead serial line keeps its last
+    setpoint, and nothing reaches it; a normally-closed valve upstream, closed and read back
+    closed, shuts its gas all the same. Its valve unconfirmed too, it may still output."""
+    closed = {r.instrument for r in results if r.ok}
+    contained, unconfirmed = [], []
+    for r in results:
+        if r.ok:
+            continue
+        valve = valves.get(r.instrument)
+        if valve is not None and valve in closed:
+            why = "its link is lost" if r.detail.startswith("link lost") else "its stop is not confirmed"
+            contained.append(f"{r.instrument}: {why} ({r.detail}); its supply valve {valve} closed (confirmed)")
+        else:
+            unconfirmed.append(r)
+    return contained, unconfirmed
+
+
+def _supply_valves(instruments) -> dict[str, str]:
+    return instruments.supply_valves() if isinstance(instruments, SupplyValves) else {}
+
+
+def _stop_reason(reason: str, contained: list[str], unconfirmed: list) -> str:
+    """The run's reason with the stops that were not confirmed after it: the root cause first."""
+    parts = ([reason] if reason else []) + contained
+    if unconfirmed:
+        parts.append("stop not confirmed: " + ", ".join(f"{r.instrument} ({r.detail})" for r in unconfirmed)
+                     + " may still be moving or outputting")
+    return "; ".join(parts)
+
+
 def _lost_link(exc: Exception) -> str | None:
     if isinstance(exc, (ConnectionFailed, InstrumentTimeout)):
         return exc.instrument
@@ -440,11 +475,10 @@ def run_protocol(protocol, ctx: RunContext) -> tuple[RunStatus, str]:
             ctx._record_stops(results)
         except Exception as exc:   # the file may be what failed; the stops were still sent
             log.warning("cannot record the stops: %s", exc)
-        unconfirmed = [f"{r.instrument} ({r.detail})" for r in results if not r.ok]
-        if unconfirmed:
+        contained, unconfirmed = stop_report(results, _supply_valves(ctx.instruments))
+        if contained or unconfirmed:
             status = RunStatus.FAILED
-            reason = ((reason + "; ") if reason else "") + (
-                "stop not confirmed: " + ", ".join(unconfirmed) + " may still be moving or outputting")
+            reason = _stop_reason(reason, contained, unconfirmed)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return status, reason

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 from capillab import clock
 from capillab.drivers.errors import InstrumentError
@@ -22,6 +23,14 @@ class StopResult:
     driver: str
     ok: bool
     detail: str = ""
+
+
+@runtime_checkable
+class SupplyValves(Protocol):
+    """A bench that knows which valve shuts each output's supply (``Instruments``; a test's
+    fake bench may not)."""
+
+    def supply_valves(self) -> dict[str, str]: ...
 
 
 class Instruments:
@@ -93,6 +102,15 @@ class Instruments:
         items = [(n, i) for n, i in self.by_name.items() if isinstance(i, Stoppable)]
         rank = {n: self.bench.specs[n].stop_rank for n in self.by_name}
         return sorted(items, key=lambda ni: 9 if rank.get(ni[0]) is None else rank[ni[0]])
+
+    def supply_valves(self) -> dict[str, str]:
+        """Instrument -> the valve that shuts its supply (a flow controller's ``supply_valve``)."""
+        out = {}
+        for name, cfg in self.bench.instruments.items():
+            valve = dict(cfg).get("supply_valve")
+            if valve is not None:
+                out[name] = valve
+        return out
 
     def check_quiet(self) -> None:
         """Every polled link carries nothing unasked; the first that does raises its

@@ -21,7 +21,11 @@ p. 36: "Each unit may be polled individually using the command (unit ID)<CR>"; A
 The safe state (docs/design.md section 8, issue 24): ``stop()`` sets the setpoint to the
 bench file's ``safe_flow`` (default 0, no flow) and confirms it twice: the echoed frame of the
 ``S`` command and a fresh poll must both carry it; so the controller is ``Stoppable`` and the
-engine stops it with every other output on any fault, and again after a reconnect.
+engine stops it with every other output on any fault, and again after a reconnect. A
+controller whose serial line is dead holds its last setpoint and nothing in software reaches
+it: ``supply_valve`` names the shut-off valve on its gas supply (a normally-closed solenoid,
+drivers/numato_relay.py), stopped after it; with that valve's close confirmed the controller
+cannot flow, and the stop report says so.
 
 A command the unit does not know is answered ``?`` (numat ``alicat``: "If a gas mix is not
 successfully created, ? is returned"). Flows are in m^3/s at the unit's standard conditions at
@@ -187,6 +191,9 @@ def _spec():
         flow_unit: Literal["SLPM", "SCCM", "SCCS", "SLPS"] = "SLPM"
         full_scale: Annotated[float, Quantity("m^3/s", gt=0)] = 1e-3 / 60.0
         safe_flow: Annotated[float, Quantity("m^3/s", ge=0)] = 0.0        # the setpoint of the safe state (stop)
+        # the instrument (a Valve) that shuts this controller's gas supply: when the
+        # controller's own stop cannot be confirmed, that valve closed is its safe state
+        supply_valve: str | None = None
 
     def build(config, name, deps, env):
         transport = open_transport(config.url, name=name, timeout=config.timeout)

@@ -210,6 +210,17 @@ class FlowController(Protocol):
 
 
 @runtime_checkable
+class Valve(Protocol):
+    """A valve switched by command (a solenoid valve on a relay): ``open_valve`` and
+    ``close_valve`` are confirmed by reading the switch back, ``is_open`` reads it. A
+    normally-closed valve closes without power, so its ``stop`` (Stoppable) is the close."""
+
+    def open_valve(self) -> None: ...
+    def close_valve(self) -> None: ...
+    def is_open(self) -> bool: ...
+
+
+@runtime_checkable
 class OpticalLever(Protocol):
     """An optical lever: a laser reflected by a cantilever onto a quadrant photodiode, whose
     difference and sum voltages are two channels of a BufferedInput. ``signal`` is the
@@ -251,7 +262,7 @@ CAPABILITIES: tuple[type, ...] = (
     DisplacementSensor, ForceSensor,
     BeamForceSensor, ChannelForceSensor, ChannelDisplacementSensor, RatedForceSensor, Tareable, BufferedInput,
     StoredAcquisition, Waveform, HarmonicDrive, Camera,
-    HumiditySensor, FlowController, OpticalLever, Balance,
+    HumiditySensor, FlowController, Valve, OpticalLever, Balance,
 )
 
 

@@ -15,8 +15,10 @@ from pydantic import BaseModel, field_validator
 
 from capillab.quantities import Quantity, StrictModel
 
-#: stop order: derived drives first (wave drive, piezo), then generators, then stages
-STOP_DRIVE, STOP_GENERATOR, STOP_STAGE, STOP_INPUT = 0, 1, 2, 3
+#: stop order: derived drives first (wave drive, piezo), then generators and flow controllers,
+#: then stages, then supply valves (a gas line is shut once its controllers were asked for
+#: their safe flow, and after the motion, whose stop cannot wait), then inputs
+STOP_DRIVE, STOP_GENERATOR, STOP_STAGE, STOP_VALVE, STOP_INPUT = 0, 1, 2, 3, 4
 
 
 class InstrumentConfig(StrictModel):
@@ -92,6 +94,7 @@ REGISTRY: dict[str, str] = {
     "simulated-world": "in_process:SPEC_WORLD",
     "vaisala-hmt330": "vaisala_hmt:SPEC",
     "alicat-mc": "alicat:SPEC",
+    "numato-relay": "numato_relay:SPEC",
     "optical-lever": "optical_lever:SPEC",
     "microphone": "microphone:SPEC",
     "mettler-sics": "mettler_sics:SPEC",

@@ -6,7 +6,11 @@ and the pull-off force is the deflection jump when the tip snaps off, times the 
 Humidity: with two mass-flow controllers on a dry and a wet air line (roles ``dry_mfc`` and
 ``wet_mfc``) the protocol sets the mixture for the target, waits until the hygrometer is
 stable, and trims the mixture on what it reads; without them (or ``humidity_control =
-operator``) it asks the operator to set the humidity and waits for a stable reading. Cycles
+operator``) it asks the operator to set the humidity and waits for a stable reading. A
+shut-off valve on the gas supply (role ``gas_valve``, a normally-closed solenoid) is opened
+before the first flow is set, confirmed open; the engine closes it with every other output at
+the end of the run, after the controllers' setpoints went to their safe flow, so a controller
+whose line died still cannot flow. Cycles
 at other humidities are kept apart (one ``humidity-stable`` event per step); the temperature is
 logged with the humidity.
 
@@ -31,6 +35,7 @@ from capillab.drivers.interfaces import (
     HumiditySensor,
     OpticalLever,
     Positioner,
+    Valve,
 )
 
 from . import calibrate_lever as cl
@@ -45,7 +50,8 @@ class AfmPullOff(Protocol):
     SOURCES = {"lever_signal": "lever", "stage_position": "stage", "thermal": "daq", "humidity": "hygrometer",
                "temperature": "hygrometer"}
     ROLES = {"stage": (Positioner,), "lever": (OpticalLever,), "hygrometer": (HumiditySensor,)}
-    OPTIONAL_ROLES = {"daq": (BufferedInput,), "dry_mfc": (FlowController,), "wet_mfc": (FlowController,)}
+    OPTIONAL_ROLES = {"daq": (BufferedInput,), "dry_mfc": (FlowController,), "wet_mfc": (FlowController,),
+                      "gas_valve": (Valve,)}
     SETTINGS = {
         **cl.LEVER_SETTINGS,
         "humidities": Setting("50,67,85", kind=str, each="", ge=0, le=100,
@@ -115,16 +121,33 @@ class AfmPullOff(Protocol):
         raise RunFailed(f"humidity not stable within {s['humidity_timeout']:g} s "
                         f"(last {hist[-1][1] * 100:.1f} %RH)" if hist else "no humidity reading")
 
-    def _set_flows(self, ctx, dry, wet, wet_fraction: float) -> None:
+    @staticmethod
+    def _open_supply(ctx, valve) -> None:
+        """The gas supply's shut-off valve opened (confirmed by the driver's read-back) before
+        any flow is set: closed, no setpoint would reach the box."""
+        with ctx.reading("gas_valve"):
+            valve.open_valve()
+        ctx.event(EventKind.STEP, detail=f"gas supply valve {ctx.instruments.describe('gas_valve')} opened")
+
+    def _set_flows(self, ctx, dry, wet, wet_fraction: float, valve=None) -> None:
+        """Both setpoints, then the supply valve read back open: a valve that closed since
+        (its relay module reset, say) would leave the box without gas, and the humidity
+        would never come."""
         q = self.s["total_flow"]
         wet_fraction = min(max(wet_fraction, 0.0), 1.0)
         with ctx.reading("wet_mfc"):
             wet.set_flow(wet_fraction * q)
         with ctx.reading("dry_mfc"):
             dry.set_flow((1.0 - wet_fraction) * q)
+        if valve is not None:
+            with ctx.reading("gas_valve"):
+                still_open = valve.is_open()
+            if not still_open:
+                raise RunFailed(f"the gas supply valve {ctx.instruments.describe('gas_valve')} is closed: "
+                                "no flow reaches the box")
         ctx.event(EventKind.FLOWS, detail="wet fraction of the total flow", value=wet_fraction, units="1")
 
-    def _humidity_step(self, ctx, step: int, target: float, hygrometer, dry, wet) -> float:
+    def _humidity_step(self, ctx, step: int, target: float, hygrometer, dry, wet, valve=None) -> float:
         s = self.s
         ctx.event(EventKind.HUMIDITY_SET, step, value=target, units="1")
         if dry is None:
@@ -136,7 +159,7 @@ class AfmPullOff(Protocol):
                 raise RunFailed(f"{target * 100:.0f} %RH lies outside what the lines can mix "
                                 f"({lo * 100:.0f}-{hi * 100:.0f} %RH)")
             w = (target - lo) / (hi - lo)
-            self._set_flows(ctx, dry, wet, w)
+            self._set_flows(ctx, dry, wet, w, valve)
             rh = None
             for _trim in range(s["humidity_trims"] + 1):
                 rh = self._wait_stable(ctx, hygrometer, target)
@@ -144,7 +167,7 @@ class AfmPullOff(Protocol):
                     break
                 _, now = self._read_rh(ctx, hygrometer)
                 w += (target - now) / (hi - lo)
-                self._set_flows(ctx, dry, wet, w)
+                self._set_flows(ctx, dry, wet, w, valve)
             if rh is None:
                 rh = self._wait_stable(ctx, hygrometer, None)
                 ctx.event(EventKind.HUMIDITY_OFF_TARGET, step, "the mixture could not be trimmed to the target",
@@ -214,6 +237,7 @@ class AfmPullOff(Protocol):
             raise RunFailed("humidity_control = mfc needs both roles dry_mfc and wet_mfc")
         if mode == "operator" or dry is None or wet is None:
             dry = wet = None
+        valve = ctx.role("gas_valve", Valve, required=False) if dry is not None else None
         cl.start(ctx, s, stage, lever)
         self._read_rh(ctx, hygrometer)
         if s["calibrate"]:
@@ -223,10 +247,12 @@ class AfmPullOff(Protocol):
                 cl.thermal_record(ctx, s, daq, lever)
             self._read_rh(ctx, hygrometer)
             cl.force_curve(ctx, s, lever, stage)
+        if valve is not None:
+            self._open_supply(ctx, valve)
         cycle = 0
         total = len(self.targets) * s["cycles"]
         for step, target in enumerate(self.targets):
-            self._humidity_step(ctx, step, target, hygrometer, dry, wet)
+            self._humidity_step(ctx, step, target, hygrometer, dry, wet, valve)
             for _ in range(s["cycles"]):
                 ctx.progress(cycle, total, "cycles")
                 self._read_rh(ctx, hygrometer)

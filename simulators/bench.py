@@ -18,6 +18,7 @@ from .faults import BenchFaults
 from .keyence_sim import KeyenceLKGSim
 from .physics_parts import SPREADS, Parts
 from .pi_sim import PIGCSSim
+from .relay_sim import RELAY_BAUD, NumatoRelaySim
 from .server import PtyServer, TcpServer, serve_serial, serve_tcp
 from .world import PullOffWorld, PullOffWorldConfig
 
@@ -66,6 +67,7 @@ INSTRUMENTS = {
     "keysight-34461a": "Keysight 34461A digital multimeter, SCPI (tcp, VISA TCPIP::...::SOCKET)",
     "vaisala-hmt330": "Vaisala HMT330 humidity transmitter in a humidity box (serial: pty, or tcp)",
     "alicat-mc": "Alicat MC mass-flow controller, unit A, on a humidity box's wet line (serial: pty, or tcp)",
+    "numato-relay": "Numato Lab 4-relay USB module, relay 0 on a humidity box's supply valve (serial: pty, or tcp)",
     "mettler-balance": "Mettler Toledo 620 g / 1 mg balance, MT-SICS (serial: pty, or tcp)",
 }
 
@@ -278,6 +280,7 @@ class SimulatedBench(BenchFaults):
         hmt = serve_serial(HMT330Sim(box), host, baudrate=4800, poll=PushPtyServer.poll)
         dry = serve_serial(AlicatSim(box, "dry", "A"), host, baudrate=19200)
         wet = serve_serial(AlicatSim(box, "wet", "B"), host, baudrate=19200)
+        relay = serve_serial(_supply_relay(box), host, baudrate=RELAY_BAUD)
         slpm = 1e-3 / 60.0
         config = {
             "bench": {"name": "afm", "simulated": True},
@@ -288,11 +291,14 @@ class SimulatedBench(BenchFaults):
                           "sensitivity": cfg.sensitivity_nominal, "stiffness": cfg.k_nominal,
                           "sum_reference": cfg.sum_reference},
                 "hygrometer": {"driver": "vaisala-hmt330", "url": hmt.url},
-                "dry_mfc": {"driver": "alicat-mc", "url": dry.url, "unit_id": "A", "full_scale": slpm},
-                "wet_mfc": {"driver": "alicat-mc", "url": wet.url, "unit_id": "B", "full_scale": slpm},
+                "dry_mfc": {"driver": "alicat-mc", "url": dry.url, "unit_id": "A", "full_scale": slpm,
+                            "supply_valve": "gas_valve"},
+                "wet_mfc": {"driver": "alicat-mc", "url": wet.url, "unit_id": "B", "full_scale": slpm,
+                            "supply_valve": "gas_valve"},
+                "gas_valve": {"driver": "numato-relay", "url": relay.url, "channel": 0},
             },
             "roles": {"stage": "stage", "lever": "lever", "daq": "daq", "hygrometer": "hygrometer",
-                      "dry_mfc": "dry_mfc", "wet_mfc": "wet_mfc"},
+                      "dry_mfc": "dry_mfc", "wet_mfc": "wet_mfc", "gas_valve": "gas_valve"},
             # the tip is the "gripper" and the mica the "component" of the [sample] table
             # the contact's stiffness as an operator would estimate it (Hertz, to within 25 %)
             "sample": {"name": "AFM tip on mica", "gripper": "sphere", "gripper_radius": cfg.tip_radius,
@@ -310,7 +316,7 @@ class SimulatedBench(BenchFaults):
         }
         world.truth.update({"box": {"volume": box.cfg.volume, "rh_wet": box.cfg.rh_wet, "rh_dry": box.cfg.rh_dry},
                             "seed": parts.seed})
-        bench = cls(_AfmWorld(world, box), [stage, hmt, dry, wet], config, {"daq": ai})
+        bench = cls(_AfmWorld(world, box), [stage, hmt, dry, wet, relay], config, {"daq": ai})
         return bench
 
     @classmethod
@@ -646,7 +652,7 @@ class SimulatedBench(BenchFaults):
             if where != "pty":
                 host, port = where
         serial_kind = name.startswith("keyence") or name == "pi-e816"
-        if name in ("vaisala-hmt330", "alicat-mc"):
+        if name in ("vaisala-hmt330", "alicat-mc", "numato-relay"):
             return cls._humidity_single(world, name, listen, host, port)
         if serial_kind:
             inst = (KeyenceLKGSim(world, variant=name.split("-")[1]) if name.startswith("keyence")
@@ -681,7 +687,8 @@ class SimulatedBench(BenchFaults):
 
     @classmethod
     def _humidity_single(cls, world, name, listen, host, port):
-        """One humidity instrument on its own box (simulators/humidity_sim.py); the box is the
+        """One humidity instrument (or the supply valve's relay module) on its own box
+        (simulators/humidity_sim.py, simulators/relay_sim.py); the box is the
         bench's world (``bench.world.box``), the instrument ``bench.instrument``."""
         from .humidity_sim import ALICAT_BAUD, AlicatSim, BoxConfig, EnvironmentBox, HMT330Sim
 
@@ -689,18 +696,29 @@ class SimulatedBench(BenchFaults):
         if name == "vaisala-hmt330":
             inst = HMT330Sim(box)
             driver = {"driver": "vaisala-hmt330"}
+        elif name == "numato-relay":
+            inst = _supply_relay(box)
+            driver = {"driver": "numato-relay", "channel": 0}
         else:
             inst = AlicatSim(box, "wet", "A")
             driver = {"driver": "alicat-mc", "unit_id": "A", "full_scale": 1e-3 / 60.0}
         server = PtyServer(inst) if not listen or listen == "pty" else TcpServer(inst, host, port)
-        if name == "alicat-mc" and isinstance(server, PtyServer):    # the Alicat's factory rate
-            server.url = server.url.replace("baudrate=115200", f"baudrate={ALICAT_BAUD}")
+        if name in ("alicat-mc", "numato-relay") and isinstance(server, PtyServer):   # their usual rates
+            baud = ALICAT_BAUD if name == "alicat-mc" else RELAY_BAUD
+            server.url = server.url.replace("baudrate=115200", f"baudrate={baud}")
         driver["url"] = (server.url if isinstance(server, PtyServer)
                          else f"serial+socket://{server.host}:{server.port}")
         config = {"bench": {"name": name, "simulated": True}, "instruments": {name: driver}}
         bench = cls(_BoxWorld(box), [server], config)
         bench.instrument = inst
         return bench
+
+
+def _supply_relay(box, relays: int = 4) -> NumatoRelaySim:
+    """A Numato relay module whose relay 0 drives the normally-closed solenoid valve on the
+    box's gas supply: released (as at power-up) the valve is closed and no gas flows."""
+    box.set_supply(False)
+    return NumatoRelaySim(relays, on_change=lambda relay, on: box.set_supply(on) if relay == 0 else None)
 
 
 class _WorldLink:
@@ -717,7 +735,7 @@ class _WorldLink:
 
 
 class _BoxWorld:
-    """A humidity box alone (for ``sim serve vaisala-hmt330`` / ``alicat-mc``)."""
+    """A humidity box alone (for ``sim serve vaisala-hmt330`` / ``alicat-mc`` / ``numato-relay``)."""
 
     def __init__(self, box):
         self.box = box

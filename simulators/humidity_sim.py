@@ -7,6 +7,9 @@ drivers):
   RH_dry) / (Q_w + Q_d), with the time constant V / (Q_w + Q_d); a slow leak pulls it towards
   the room's humidity. Without flows an operator sets the humidity by hand (``set_humidity``,
   e.g. a humidifier), reached with its own time constant. Exact exponentials between changes.
+  A shut-off valve on the gas supply (``set_supply``; a normally-closed solenoid on a relay,
+  simulators/relay_sim.py) stops every controller's flow while it is closed, whatever the
+  setpoints.
 - ``HMT330Sim``: a Vaisala HMT330 user port. Commands end with CR, case-insensitive; ``SEND``
   outputs one reading, ``R`` starts continuous output at the ``INTV`` interval, ``S`` stops it
   (HMT310 User's Guide M210619EN-E, p. 40, Table 6); ``FORM`` takes a format of quantities
@@ -68,6 +71,10 @@ class EnvironmentBox:
         self.flows = {"dry": 0.0, "wet": 0.0}
         self.manual_target: float | None = None
         self.changes: list[tuple[float, str, float]] = []
+        # the gas supply upstream of every controller: open unless a shut-off valve is fitted
+        # (``set_supply``), and then closed until its relay is energised
+        self.supply_open = True
+        self.controllers: list = []
 
     def now(self) -> float:
         return self.clock() - self.t0
@@ -109,6 +116,19 @@ class EnvironmentBox:
             self.advance()
             self.flows[line] = max(0.0, float(flow))
             self.changes.append((self._t, f"{line}-flow", self.flows[line]))
+
+    def set_supply(self, open_: bool) -> None:
+        """The supply valve upstream of the controllers opens or closes: with it closed no gas
+        reaches any controller, whatever its setpoint (each one's flow decays to 0 with its
+        own lag), and the box only leaks towards the room."""
+        with self.lock:
+            self.advance()
+            for c in self.controllers:
+                c.before_supply_change()
+            self.supply_open = bool(open_)
+            for c in self.controllers:
+                c.after_supply_change()
+            self.changes.append((self._t, "supply", float(self.supply_open)))
 
     def set_humidity(self, rh: float) -> None:
         """An operator action: set the humidity by hand (a humidifier or a valve) to ``rh``."""
@@ -304,6 +324,7 @@ class AlicatSim:
         self._buf = b""
         self.rng = np.random.default_rng(seed)
         self.commands: list[str] = []
+        box.controllers.append(self)
 
     @property
     def hold(self) -> bool:
@@ -314,7 +335,7 @@ class AlicatSim:
         return ALICAT_GASES.get(self.registers[46] & 0x1FF, ("Air", "Air"))[0]
 
     def _target(self) -> float:
-        if self.hold_mode == "closed":
+        if self.hold_mode == "closed" or not self.box.supply_open:
             return 0.0
         if self.hold_mode == "position":
             return self._held_flow
@@ -330,6 +351,13 @@ class AlicatSim:
 
     def _apply_flow(self) -> None:
         self.box.set_flow(self.line, self._target() * SLPM)
+
+    def before_supply_change(self) -> None:
+        """The flow as it is now is where the lag starts from (the box calls it, locked)."""
+        self._retarget()
+
+    def after_supply_change(self) -> None:
+        self._apply_flow()
 
     def frame(self) -> bytes:
         mass = max(self._flow() + self.rng.normal(0.0, 2e-4 * self.full_scale), 0.0)
@@ -426,12 +454,14 @@ class AlicatSim:
         return b"?\r"
 
     def feed(self, data: bytes) -> bytes:
-        self._buf += data
-        out = b""
-        while b"\r" in self._buf:
-            line, self._buf = self._buf.split(b"\r", 1)
-            out += self._command(line.replace(b"\n", b"").decode("ascii", "replace"))
-        return out
+        # under the box's lock: the supply valve (another server's thread) changes the flow too
+        with self.box.lock:
+            self._buf += data
+            out = b""
+            while b"\r" in self._buf:
+                line, self._buf = self._buf.split(b"\r", 1)
+                out += self._command(line.replace(b"\n", b"").decode("ascii", "replace"))
+            return out
 
 
 class PushPtyServer(PtyServer):
