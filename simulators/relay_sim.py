@@ -108,11 +108,11 @@ class NumatoRelaySim:
                     continue
                 if c != b"\r":
                     self._line += c
-                    out += c
                     continue
-                text, self._line = self._line.decode("ascii", "replace"), b""
-                answer = self._command(text.strip())
-                out += b"\r\n" + (f"{answer}\r\n".encode() if answer else b"") + b">"
+                # the echo goes out with the line (a host that sends whole lines cannot tell)
+                line, self._line = self._line, b""
+                answer = self._command(line.decode("ascii", "replace").strip())
+                out += line + b"\r\n" + (f"{answer}\r\n".encode() if answer else b"") + b">"
         return out
 
     def energised(self, relay: int = 0) -> bool:

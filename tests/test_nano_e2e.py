@@ -27,11 +27,12 @@ def run(tmp_path, protocol, **overrides):
 
 @pytest.fixture(scope="module")
 def mfc_run(tmp_path_factory):
-    return run(tmp_path_factory.mktemp("afm"), "afm-pull-off")
+    d = tmp_path_factory.mktemp("afm")
+    return (*run(d, "afm-pull-off"), next(d.glob("*.h5")))
 
 
 def test_pull_off_against_humidity_matches_the_world(mfc_run):
-    a, truth = mfc_run
+    a, truth, _ = mfc_run
     for key in KEYS:
         assert key in a, key
     assert a["stiffness_source"] == "thermal noise" and a["sensitivity_source"] == "constant compliance"
@@ -65,6 +66,20 @@ def test_pull_off_against_humidity_matches_the_world(mfc_run):
     assert np.sign(a["model_slope"]) == np.sign(slope_true)
     assert slope_true > 0      # the seed's sign (Lambert 2010 fig. 4.41): the elliptical tip and D0
     assert np.allclose(a["model_pull_off_force"], [c["pull_off_force"] for c in contacts[::2]], rtol=0.03)
+
+
+def test_the_gas_supply_valve_opens_before_the_first_flow_and_closes_after_the_controllers(mfc_run):
+    """The normally-closed supply valve (the bench's Numato relay, role gas_valve) is opened
+    before any setpoint, and at the end the controllers are stopped first, then the valve."""
+    from capillab.analysis.runfile import read_run
+
+    events = read_run(mfc_run[2]).events
+    order = [(e.kind, e.detail) for e in events]
+    opened = next(i for i, (k, d) in enumerate(order) if k == "step" and "gas_valve opened" in d)
+    first_flow = next(i for i, (k, _) in enumerate(order) if k == "flows")
+    assert opened < first_flow
+    stops = [d.split()[0] for k, d in order if k == "stop"]
+    assert stops.index("gas_valve") > max(stops.index("wet_mfc"), stops.index("dry_mfc"))
 
 
 def test_operator_humidity_and_nominal_stiffness(tmp_path):
