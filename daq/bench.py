@@ -114,7 +114,7 @@ def check_bench(raw: dict) -> BenchConfig:
             if other == name or other not in insts:
                 problems.append(f"{path}.{dep}: must name another instrument of the bench, got {other!r}")
         out.instruments[name], out.specs[name] = cfg, spec
-    problems += _check_supply_valves(out)
+    problems += _check_supply_valves(out, insts)
     roles = raw.get("roles") or {}
     if not isinstance(roles, dict):
         problems.append("roles: must be a table of role = instrument name")
@@ -142,15 +142,16 @@ def check_bench(raw: dict) -> BenchConfig:
     return out
 
 
-def _check_supply_valves(bench: BenchConfig) -> list[str]:
+def _check_supply_valves(bench: BenchConfig, tables: dict) -> list[str]:
     """Each ``supply_valve`` (a flow controller's shut-off valve) names another instrument of
-    the bench that is a Valve and can be stopped (closed)."""
+    the bench that is a Valve and can be stopped (closed); one whose own table is wrong is
+    reported there only."""
     from capillab.drivers.interfaces import Stoppable, Valve
 
     problems = []
     for name, cfg in bench.instruments.items():
         valve = dict(cfg).get("supply_valve")
-        if valve is None:
+        if valve is None or (valve in tables and valve != name and valve not in bench.specs):
             continue
         spec = bench.specs.get(valve)
         if valve == name or spec is None:

@@ -48,6 +48,10 @@ class FakeInstruments:
     def __init__(self, **by_role):
         self.by_role = by_role
         self.stops: list[str] = []
+        self.valves: dict[str, str] = {}      # output -> its supply valve (a bench's supply_valve)
+
+    def supply_valves(self) -> dict[str, str]:
+        return dict(self.valves)
 
     def role(self, role, capability=None, required=True):
         inst = self.by_role.get(role)

@@ -196,3 +196,50 @@ def test_a_closed_supply_valve_stops_every_flow_whatever_the_setpoints(simulated
     # closed, the box relaxes to the room's humidity with its leak's time constant (60 s) only
     clock.sleep(6.0)
     assert box.humidity() == pytest.approx(0.45 + (humid - 0.45) * math.exp(-6.5 / box.cfg.leak_time), rel=1e-9)
+
+
+class _DeadController:
+    """A flow controller on a serial line that died: its stop cannot be sent."""
+
+    def stop(self):
+        raise OSError("wet_mfc: no bytes for 1 s")
+
+
+class _Valve:
+    def __init__(self, closes: bool):
+        self.closes = closes
+
+    def stop(self):
+        if not self.closes:
+            raise CommandRejected("gas_valve", "valve not closed: the relay reads on", "relay off 0")
+
+
+@pytest.mark.parametrize("closes", [True, False])
+def test_the_run_reports_a_dead_controller_by_its_supply_valve(tmp_path, closes):
+    """On fakes, through the engine: the controller's stop fails; its valve closed (confirmed)
+    contains it, and the run still fails with the controller named; the valve unconfirmed, both
+    may still be outputting."""
+    from fakes import FakeInstruments
+
+    from capillab.daq.engine import RunContext, run_protocol
+    from capillab.daq.recorder import RunRecorder
+    from capillab.protocols.base import Protocol
+
+    class Quiet(Protocol):
+        NAME = "quiet"
+
+        def run(self, ctx):
+            pass
+
+    bench = FakeInstruments(wet_mfc=_DeadController(), gas_valve=_Valve(closes))
+    bench.valves = {"wet_mfc": "gas_valve"}
+    rec = RunRecorder(tmp_path / "q.h5", "quiet", {}, {})
+    status, reason = run_protocol(Quiet({}), RunContext(bench, rec, {}, {}))
+    rec.close(status, reason)
+    assert status == "failed"
+    if closes:
+        assert reason.startswith("wet_mfc: its stop is not confirmed")
+        assert "its supply valve gas_valve closed (confirmed)" in reason and "may still be" not in reason
+    else:
+        assert "supply valve" not in reason
+        assert "wet_mfc (" in reason and "gas_valve (" in reason and "may still be moving or outputting" in reason
