@@ -54,9 +54,10 @@ class NumatoRelay:
         self.module_id = self._answer("id get")
 
     # --- wire ---------------------------------------------------------------------------
-    def _exchange(self, command: str) -> list[str]:
-        """Send ``command``; the answer lines between its echo and the prompt. The echo must
-        be the command itself (the module's own record that it received exactly this)."""
+    def _exchange(self, command: str, answers: int) -> list[str]:
+        """Send ``command``; its ``answers`` answer lines, between its echo and the prompt. The
+        echo must be the command itself (the module's own record that it received exactly
+        this); a command the module does not know is answered by the echo and prompt only."""
         wire = command.encode("ascii") + b"\r"
         self.t.check_quiet(wire)              # no stale reply answers this command
         self.t.write(wire)
@@ -68,21 +69,16 @@ class NumatoRelay:
         lines = [x.strip() for x in text.replace("\r", "\n").split("\n") if x.strip()]
         if not lines or lines[0] != command:
             raise ProtocolError(self.name, "reply does not start with the command's echo", command, raw)
+        if len(lines) != 1 + answers:
+            raise ProtocolError(self.name, f"expected {answers} answer line(s), got {len(lines) - 1}",
+                                command, raw)
         return lines[1:]
 
     def _answer(self, command: str) -> str:
-        lines = self._exchange(command)
-        if len(lines) != 1:
-            raise ProtocolError(self.name, f"expected one answer line, got {len(lines)} "
-                                "(a command the module does not know is answered by its prompt only)",
-                                command, " | ".join(lines))
-        return lines[0]
+        return self._exchange(command, 1)[0]
 
     def _switch(self, on: bool) -> None:
-        command = f"relay {'on' if on else 'off'} {self.relay}"
-        lines = self._exchange(command)
-        if lines:
-            raise CommandRejected(self.name, "unexpected answer to a relay switch", command, " | ".join(lines))
+        self._exchange(f"relay {'on' if on else 'off'} {self.relay}", 0)
 
     # --- the relay and the valve --------------------------------------------------------
     def relay_on(self) -> bool:

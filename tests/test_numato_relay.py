@@ -60,6 +60,12 @@ def test_stop_not_confirmed_when_the_relay_still_reads_on():
         valve.stop()
 
 
+def test_an_answer_to_a_switch_is_a_protocol_error():
+    valve, t = relay([(b"relay on 0\r", b"relay on 0\r\nerror\r\n>")])
+    with t, pytest.raises(ProtocolError, match="expected 0 answer line"):
+        valve.open_valve()
+
+
 def test_open_refused_when_the_relay_reads_off():
     valve, t = relay([(b"relay on 0\r", b"relay on 0\r\n>"), (b"relay read 0\r", b"relay read 0\r\noff\r\n>")])
     with t, pytest.raises(CommandRejected, match="valve not opened"):
@@ -67,7 +73,7 @@ def test_open_refused_when_the_relay_reads_off():
 
 
 @pytest.mark.parametrize("reply, match", [
-    (b"relay read 0>", "one answer line"),                        # cut at its first number
+    (b"relay read 0>", "expected 1 answer line"),                 # cut at its first number
     (b"relay read 0\r\nmaybe\r\n>", "neither on nor off"),
     (b"relay read 1\r\noff\r\n>", "echo"),                          # another command's reply
     (b"relay read 0\r\n\xff\r\n>", "not ASCII"),
