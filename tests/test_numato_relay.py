@@ -249,3 +249,35 @@ def test_the_run_reports_a_dead_controller_by_its_supply_valve(tmp_path, closes)
     else:
         assert "supply valve" not in reason
         assert "wet_mfc (" in reason and "gas_valve (" in reason and "may still be moving or outputting" in reason
+
+
+def test_a_controller_whose_line_stalls_is_shut_by_the_bench_valve():
+    """The in-process afm bench (its own simulated clock), its real instruments: the wet Alicat
+    flowing, its line dies for good; the stops set the dry one to 0, close the valve (read back
+    off), fail to reach the wet one even on a fresh link, and the report contains it by its
+    supply valve. In the box no gas flows although the wet controller still holds its setpoint."""
+    from capillab.daq.engine import stop_everything
+    from capillab.daq.instruments import Instruments
+    from capillab.simulators.bench import SimulatedBench
+    from capillab.simulators.humidity_sim import SLPM
+
+    bench = SimulatedBench.start("afm", in_process=True)
+    try:
+        inst = Instruments(bench.config, in_process=bench.in_process)
+        inst.connect()
+        assert inst.supply_valves() == {"dry_mfc": "gas_valve", "wet_mfc": "gas_valve"}
+        inst.role("gas_valve", Valve).open_valve()
+        inst.by_name["wet_mfc"].set_flow(0.8 * SLPM)
+        box = bench.world.box
+        assert box.supply_open and box.flows["wet"] == pytest.approx(0.8 * SLPM)
+        wet = next(s.instrument for s in bench.servers if getattr(s.instrument, "line", None) == "wet")
+        wet.feed = lambda data: b""          # the line is dead both ways: nothing reaches the unit
+        results = stop_everything(inst, "wet_mfc")
+        contained, unconfirmed = stop_report(results, inst.supply_valves())
+        assert unconfirmed == [] and len(contained) == 1 and contained[0].startswith("wet_mfc: its link is lost")
+        assert [r.instrument for r in results if r.ok][-2:] == ["gas_valve", "daq"]      # valve after the rest
+        assert box.supply_open is False and box.flows == {"dry": 0.0, "wet": 0.0}
+        assert wet.setpoint == pytest.approx(0.8, abs=1e-3)                    # held, but shut off
+        inst.close()
+    finally:
+        bench.stop()
