@@ -8,11 +8,11 @@ Humidity: with two mass-flow controllers on a dry and a wet air line (roles ``dr
 stable, and trims the mixture on what it reads; without them (or ``humidity_control =
 operator``) it asks the operator to set the humidity and waits for a stable reading. A
 shut-off valve on the gas supply (role ``gas_valve``, a normally-closed solenoid) is opened
-before the first flow is set, confirmed open; the engine closes it with every other output at
-the end of the run, after the controllers' setpoints went to their safe flow, so a controller
-whose line died still cannot flow. Cycles
-at other humidities are kept apart (one ``humidity-stable`` event per step); the temperature is
-logged with the humidity.
+before the first flow is set, confirmed open, and read back open after each setting; the
+engine closes it with every other output at the end of the run, after the controllers'
+setpoints went to their safe flow, so a controller whose line died still cannot flow. Cycles
+at other humidities are kept apart (one ``humidity-stable`` event per step); the temperature
+is logged with the humidity.
 
 Calibrations, first (``calibrate = true`` and a buffered input on the lever's photodiode):
 the sensitivity from the constant-compliance slope of a force curve, the stiffness by the
