@@ -49,6 +49,8 @@ WIRE_CASES = [("pull-off", inst, phase, at, PULL_OFF)
     ("afm-pull-off", "wet_mfc", "humidity step", "1.2s", {}),
     ("afm-pull-off", "dry_mfc", "humidity step", "1.2s", {}),
     ("afm-pull-off", "hygrometer", "humidity step", "1.2s", {}),
+    # the gas supply valve's relay module, read back open with each humidity reading
+    ("afm-pull-off", "gas_valve", "humidity step", "1.2s", {}),
     ("capillary-rise", "tube_stage", "approach", "3.95s", {}),
     ("shock-absorber", "stage_z", "axial approach", "0.2s", {}),
     ("shock-absorber", "stage_x", "radial approach", "3.2s", {}),

@@ -6,13 +6,13 @@ and the pull-off force is the deflection jump when the tip snaps off, times the 
 Humidity: with two mass-flow controllers on a dry and a wet air line (roles ``dry_mfc`` and
 ``wet_mfc``) the protocol sets the mixture for the target, waits until the hygrometer is
 stable, and trims the mixture on what it reads; without them (or ``humidity_control =
-operator``) it asks the operator to set the humidity and waits for a stable reading. A
-shut-off valve on the gas supply (role ``gas_valve``, a normally-closed solenoid) is opened
-before the first flow is set, confirmed open, and read back open after each setting; the
-engine closes it with every other output at the end of the run, after the controllers'
-setpoints went to their safe flow, so a controller whose line died still cannot flow. Cycles
-at other humidities are kept apart (one ``humidity-stable`` event per step); the temperature
-is logged with the humidity.
+operator``) it asks the operator to set the humidity and waits for a stable reading. A shut-off
+valve on the gas supply (role ``gas_valve``, a normally-closed solenoid) is opened before the
+first flow is set, confirmed open, and read back open after each setting and with each humidity
+reading while the box fills; the engine closes it with every other output at the end of the
+run, after the controllers' setpoints went to their safe flow, so a controller whose line died
+still cannot flow. Cycles at other humidities are kept apart (one ``humidity-stable`` event per
+step); the temperature is logged with the humidity.
 
 Calibrations, first (``calibrate = true`` and a buffered input on the lever's photodiode):
 the sensitivity from the constant-compliance slope of a force curve, the stiffness by the
@@ -100,15 +100,17 @@ class AfmPullOff(Protocol):
         ctx.record("temperature", t, temp)
         return t, rh
 
-    def _wait_stable(self, ctx, hygrometer, target: float | None) -> float | None:
+    def _wait_stable(self, ctx, hygrometer, target: float | None, valve=None) -> float | None:
         """Mean RH once the reading stayed within the tolerance for stable_time (and near the
-        target when one is given); None on a stable reading off the target."""
+        target when one is given); None on a stable reading off the target. With a supply
+        valve, it is read back open with every humidity reading while the box fills."""
         s = self.s
         tol, window = s["humidity_tolerance"], s["stable_time"]
         end = clock.now() + s["humidity_timeout"]
         hist: list[tuple[float, float]] = []
         while clock.now() < end:
             hist.append(self._read_rh(ctx, hygrometer))
+            self._check_supply(ctx, valve)
             t_now = hist[-1][0]
             recent = [rh for t, rh in hist if t >= t_now - window]
             if hist[0][0] <= t_now - window and max(recent) - min(recent) <= 0.5 * tol:
@@ -129,22 +131,28 @@ class AfmPullOff(Protocol):
             valve.open_valve()
         ctx.event(EventKind.STEP, detail=f"gas supply valve {ctx.instruments.describe('gas_valve')} opened")
 
+    @staticmethod
+    def _check_supply(ctx, valve) -> None:
+        """The supply valve still reads open (nothing to check without one): a valve that
+        closed (its relay module reset, say) leaves the box without gas, and a humidity that
+        never comes would only time out."""
+        if valve is None:
+            return
+        with ctx.reading("gas_valve"):
+            still_open = valve.is_open()
+        if not still_open:
+            raise RunFailed(f"the gas supply valve {ctx.instruments.describe('gas_valve')} is closed: "
+                            "no flow reaches the box")
+
     def _set_flows(self, ctx, dry, wet, wet_fraction: float, valve=None) -> None:
-        """Both setpoints, then the supply valve read back open: a valve that closed since
-        (its relay module reset, say) would leave the box without gas, and the humidity
-        would never come."""
+        """Both setpoints, then the supply valve read back open."""
         q = self.s["total_flow"]
         wet_fraction = min(max(wet_fraction, 0.0), 1.0)
         with ctx.reading("wet_mfc"):
             wet.set_flow(wet_fraction * q)
         with ctx.reading("dry_mfc"):
             dry.set_flow((1.0 - wet_fraction) * q)
-        if valve is not None:
-            with ctx.reading("gas_valve"):
-                still_open = valve.is_open()
-            if not still_open:
-                raise RunFailed(f"the gas supply valve {ctx.instruments.describe('gas_valve')} is closed: "
-                                "no flow reaches the box")
+        self._check_supply(ctx, valve)
         ctx.event(EventKind.FLOWS, detail="wet fraction of the total flow", value=wet_fraction, units="1")
 
     def _humidity_step(self, ctx, step: int, target: float, hygrometer, dry, wet, valve=None) -> float:
@@ -162,14 +170,14 @@ class AfmPullOff(Protocol):
             self._set_flows(ctx, dry, wet, w, valve)
             rh = None
             for _trim in range(s["humidity_trims"] + 1):
-                rh = self._wait_stable(ctx, hygrometer, target)
+                rh = self._wait_stable(ctx, hygrometer, target, valve)
                 if rh is not None:
                     break
                 _, now = self._read_rh(ctx, hygrometer)
                 w += (target - now) / (hi - lo)
                 self._set_flows(ctx, dry, wet, w, valve)
             if rh is None:
-                rh = self._wait_stable(ctx, hygrometer, None)
+                rh = self._wait_stable(ctx, hygrometer, None, valve)
                 ctx.event(EventKind.HUMIDITY_OFF_TARGET, step, "the mixture could not be trimmed to the target",
                           value=rh, units="1")
         if rh is None:      # without a target _wait_stable returns a reading or raises
