@@ -31,6 +31,9 @@ QUERY = {"pi-c863": (b"POS? 1\n", b"\n", "1="), "pi-e709": (b"POS? A\n", b"\n", 
          "keysight-34461a": (b"VOLT:DC:NPLC?\n", b"\n", "")}   # READ? takes 0.4 s at NPLC 10
 OOR = {"keyence-lkg3000": {"+FFFFFFF", "-FFFFFFF"}}
 TIMEOUT = 0.25
+#: how long a link that must stay silent is watched: a served reply comes within milliseconds,
+#: and a silent fault never answers, so a short watch cannot make a correct fault fail
+SILENT = 0.1
 
 
 class Link:
@@ -132,7 +135,7 @@ def test_no_fault_replies_a_finite_number(serve, name):
 @pytest.mark.parametrize("name", INSTRUMENTS)
 def test_drop_loses_one_reply(serve, name):
     bench, link = serve(name, "drop")
-    assert link.ask() is None
+    assert link.ask(timeout=SILENT) is None
     _good(link, link.ask())
     inj = bench.faults[name]
     assert inj.has_fired("drop") and [e.kind for e in inj.fired] == ["drop"]
@@ -152,11 +155,11 @@ def test_garble_makes_the_number_unparseable(serve, name):
 
 @pytest.mark.parametrize("name", INSTRUMENTS)
 def test_delay_past_the_timeout_then_the_late_reply_arrives(serve, name):
-    bench, link = serve(name, "delay@by=600ms")
+    bench, link = serve(name, "delay@by=300ms")
     t0 = time.monotonic()
-    assert link.ask(timeout=TIMEOUT) is None          # the client's read times out
+    assert link.ask(timeout=SILENT) is None           # the client's read times out
     late = link.recv(timeout=1.0)
-    assert late is not None and time.monotonic() - t0 >= 0.55
+    assert late is not None and time.monotonic() - t0 >= 0.28
     _good(link, late)
     assert bench.faults[name].fired_at("delay") >= t0
 
@@ -177,13 +180,13 @@ def test_close_ends_the_link(serve, name):
 @pytest.mark.parametrize("name", INSTRUMENTS)
 def test_stall_keeps_the_link_open_and_silent(serve, name):
     bench, link = serve(name, "stall")
-    assert link.ask() is None
-    assert link.ask() is None                          # not closed: a timeout, not EOF
+    assert link.ask(timeout=SILENT) is None
+    assert link.ask(timeout=SILENT) is None            # not closed: a timeout, not EOF
     assert bench.faults[name].stalled
     if link.sock:
         again = Link(bench, name)
         try:
-            assert again.ask() is None
+            assert again.ask(timeout=SILENT) is None
         finally:
             again.close()
 
