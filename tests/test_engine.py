@@ -50,8 +50,9 @@ def _events(path):
 
 
 def test_pause_and_resume_during_a_pull_off(tmp_path):
-    # signals come on the wall clock: the simulated bench keeps a pace (three times real time)
-    proc = subprocess.Popen([sys.executable, "-m", "capillab.daq.cli", "run", "pull-off", "--sim", "--speed", "3",
+    # signals come on the wall clock: the simulated bench keeps a pace (six times real time; a
+    # pause keeps the wall clock's, so the pause lasts as long in both)
+    proc = subprocess.Popen([sys.executable, "-m", "capillab.daq.cli", "run", "pull-off", "--sim", "--speed", "6",
                              "--json", "--out", str(tmp_path), "--set", "cycles=1", *PULL_OFF_FAST],
                             stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
@@ -64,17 +65,17 @@ def test_pause_and_resume_during_a_pull_off(tmp_path):
             path = files[0]
             if any(k == "retract" for _, k, _ in _events(path)):
                 break
-        time.sleep(0.1)
-    time.sleep(0.5)
+        time.sleep(0.05)
+    time.sleep(0.2)                                    # 1.2 s into the retract at x6
     proc.send_signal(signal.SIGUSR1)
-    time.sleep(1.5)
+    time.sleep(0.8)
     proc.send_signal(signal.SIGUSR1)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err
     r = json.loads(out)
     assert r["status"] == "completed"
     ev = {k: t for t, k, _ in _events(path) if k in ("pause", "resume")}
-    assert ev["resume"] - ev["pause"] > 1.0
+    assert ev["resume"] - ev["pause"] > 0.6
     with h5py.File(path, "r") as f:
         tf = f["streams/force/time"][...]
         tp = f["streams/stage_position/time"][...]
@@ -144,9 +145,9 @@ def test_kill_9_during_a_run_leaves_an_unfinished_but_readable_file(tmp_path):
 
     while not acquiring():
         assert time.monotonic() < deadline
-        time.sleep(0.2)
+        time.sleep(0.05)
     started = time.monotonic()
-    time.sleep(3.0)
+    time.sleep(1.5)                                    # three flushes (every 0.5 s) into the stream
     proc.kill()
     killed_after = time.monotonic() - started
     proc.wait()

@@ -70,7 +70,7 @@ def test_kill_9_leaves_a_readable_file_with_everything_flushed(tmp_path):
     """)
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == "flushed"
-    time.sleep(0.6)
+    time.sleep(0.3)                  # past one more flush at the cadence (0.2 s), while it writes
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     # HDF5 leaves the dead writer's open flag set: a plain h5py open fails, a SWMR reader opens it

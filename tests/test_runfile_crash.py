@@ -18,15 +18,17 @@ from conftest import PULL_OFF_FAST
 @pytest.mark.timeout(60)
 def test_kill_9_during_a_pull_off_keeps_the_finished_cycles(tmp_path):
     t0 = time.monotonic()
-    proc = subprocess.Popen([sys.executable, "-m", "capillab.daq.cli", "run", "pull-off", "--sim", "--speed", "3",
+    proc = subprocess.Popen([sys.executable, "-m", "capillab.daq.cli", "run", "pull-off", "--sim", "--speed", "6",
                              "--yes", "--out", str(tmp_path), "--set", "cycles=3", *PULL_OFF_FAST],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        for line in proc.stderr:                  # the engine logs each event as it records it
-            if "retracted (cycle 1)" in line:
+        # the engine logs each event as it records it (each event flushes the file): killed at
+        # the second cycle's contact, the first cycle and the second's approach are on disk,
+        # and the second cannot end before the kill (its retract takes another second at x6)
+        for line in proc.stderr:
+            if "contact (cycle 2)" in line:
                 break
-            assert time.monotonic() - t0 < 40, "the first cycle never ended"
-        time.sleep(0.4)                           # into the second cycle's approach (1.2 s at x3)
+            assert time.monotonic() - t0 < 40, "the second cycle never made contact"
     finally:
         proc.kill()
         proc.wait()
