@@ -1,10 +1,11 @@
 """The HMT330 and Alicat drivers against their simulators (written from the references, not from
-the drivers) on ptys, and the environmental box's mixing physics."""
+the drivers) on ptys, and the environmental box's mixing physics (through the same drivers on
+in-process serial links, on the simulated clock)."""
 import math
-import time
 
 import pytest
 
+from capillab import clock
 from capillab.drivers.alicat import AlicatMFC
 from capillab.drivers.errors import InstrumentTimeout, ProtocolError
 from capillab.drivers.transport import open_transport
@@ -17,7 +18,7 @@ from capillab.simulators.humidity_sim import (
     HMT330Sim,
     PushPtyServer,
 )
-from capillab.simulators.server import PtyServer
+from capillab.simulators.server import LoopbackServer, PtyServer
 
 
 @pytest.fixture
@@ -38,29 +39,46 @@ def box_bench():
         s.stop()
 
 
-def test_mixing_sets_the_humidity_with_the_box_time_constant(box_bench):
+@pytest.fixture
+def box_on_simulated_time(simulated_time):
+    """The box of ``box_bench`` with its three instruments on in-process serial links at their
+    baud rates (as inside ``--sim``): the same bytes, on the simulated clock, so the box's time
+    constants pass without waiting on the wall clock."""
+    box = EnvironmentBox(BoxConfig(volume=2.5e-6, rh_start=0.4, rh_noise=0.0))
+    servers = [LoopbackServer(HMT330Sim(box, interval=0.05), baudrate=4800),
+               LoopbackServer(AlicatSim(box, "dry", "A"), baudrate=19200),
+               LoopbackServer(AlicatSim(box, "wet", "B"), baudrate=19200)]
+    links = [open_transport(s.url, name=f"link{i}", timeout=1.0) for i, s in enumerate(servers)]
+    yield box, servers, links
+    for t in links:
+        t.close()
+    for s in servers:
+        s.stop()
+
+
+def test_mixing_sets_the_humidity_with_the_box_time_constant(box_on_simulated_time):
     """RH -> (Q_w RH_wet + Q_d RH_dry) / Q with tau = V / Q (well-mixed box)."""
-    box, servers, link = box_bench
-    hmt = VaisalaHMT(link(0), name="hmt")
-    dry = AlicatMFC(link(1), "A", name="dry", full_scale=SLPM)
-    wet = AlicatMFC(link(2), "B", name="wet", full_scale=SLPM)
+    box, servers, links = box_on_simulated_time
+    hmt = VaisalaHMT(links[0], name="hmt")
+    dry = AlicatMFC(links[1], "A", name="dry", full_scale=SLPM)
+    wet = AlicatMFC(links[2], "B", name="wet", full_scale=SLPM)
     rh0, temp = hmt.read_humidity()
     assert rh0 == pytest.approx(0.4, abs=2e-4) and temp == pytest.approx(293.15, abs=0.02)
-    before_set = time.monotonic()
+    before_set = clock.now()
     wet.set_flow(0.6 * SLPM)
     dry.set_flow(0.4 * SLPM)
-    after_set = time.monotonic()
+    after_set = clock.now()
     cfg = box.cfg
     mix = 0.6 * cfg.rh_wet + 0.4 * cfg.rh_dry
     tau = cfg.volume / SLPM
-    time.sleep(tau)
-    before_read = time.monotonic()
+    clock.sleep(tau)
+    before_read = clock.now()
     rh1, _ = hmt.read_humidity()
-    after_read = time.monotonic()
-    # one time constant (and the leak, 60 s, barely): 1 - 1/e of the way. The box is served on
-    # the wall clock: between the two sets the wet line flows alone (towards rh_wet, with
-    # tau = V / 0.6 Q), then both mix until the read; the spans observed around the sets and the
-    # read bound both phases, whatever the load
+    after_read = clock.now()
+    # one time constant (and the leak, 60 s, barely): 1 - 1/e of the way. Between the two sets
+    # the wet line flows alone (towards rh_wet, with tau = V / 0.6 Q) for the second set's
+    # exchange, on the serial line's time, then both mix until the read; the spans around the
+    # sets and the read bound both phases
     def after(wet_alone: float, mixing: float) -> float:
         rh = cfg.rh_wet + (0.4 - cfg.rh_wet) * math.exp(-wet_alone / (cfg.volume / (0.6 * SLPM)))
         return mix + (rh - mix) * math.exp(-mixing / tau)
@@ -68,12 +86,12 @@ def test_mixing_sets_the_humidity_with_the_box_time_constant(box_bench):
     low = after(0.0, before_read - after_set)
     high = after(after_set - before_set, after_read - before_set)
     assert low - 2e-4 <= rh1 <= high + 2e-4
-    time.sleep(8 * tau)
+    clock.sleep(8 * tau)
     assert hmt.read_humidity()[0] == pytest.approx(mix, abs=2e-3)
     assert wet.flow() == pytest.approx(0.6 * SLPM, rel=0.01) and dry.setpoint() == pytest.approx(0.4 * SLPM)
     # the wet line closed: back to dry air
     wet.hold_closed()
-    time.sleep(6 * tau)
+    clock.sleep(6 * tau)
     assert hmt.read_humidity()[0] < 0.1
     assert servers[2].instrument.hold
 
@@ -107,10 +125,10 @@ def test_garbled_replies_are_protocol_errors(box_bench):
         mfc.poll()
 
 
-def test_operator_sets_humidity_by_hand():
+def test_operator_sets_humidity_by_hand(simulated_time):
     box = EnvironmentBox(BoxConfig(manual_time=0.05, rh_noise=0.0))
     box.set_humidity(0.8)
-    time.sleep(0.5)
+    clock.sleep(0.5)
     assert box.humidity() == pytest.approx(0.8, abs=0.01)
     with pytest.raises(ValueError):
         box.set_humidity(1.5)

@@ -160,25 +160,29 @@ def test_simulator_init_fetch_memory_and_stale_data():
     assert np.allclose([float(v) for v in values], 0.25, atol=1e-4)
 
 
-def test_round_trip_three_default_readings_within_the_derived_timeout():
-    """At the defaults the simulated 34461A takes 1.2 s for 3 readings (real time): a fixed 1 s
-    read times out, the driver's derived timeout does not."""
+def test_round_trip_default_readings_within_the_derived_timeout():
+    """At the defaults the simulated 34461A takes 0.8 s for 2 readings (real time): a fixed
+    0.5 s read times out, the driver's derived timeout (on a link with the same fixed 0.5 s)
+    does not."""
     sim = Dmm34461ASim(source=lambda: 1.25)
     server = TcpServer(sim)
+    fixed = 0.5
     try:
-        raw = open_transport(server.url, name="raw", timeout=1.0)
-        raw.write(b"SAMP:COUN 3\nREAD?\n")
+        raw = open_transport(server.url, name="raw", timeout=fixed)
+        raw.write(b"SAMP:COUN 2\nREAD?\n")
         with pytest.raises(InstrumentTimeout):
             raw.read_until(b"\n")
         raw.close()
-        time.sleep(0.3)                                   # let the simulator finish that READ?
-        d = ScpiDmm(open_transport(server.url, name="dmm", timeout=1.0))
+        assert sim.last_duration == pytest.approx(0.8)
+        while time.monotonic() < sim.done_at:             # let the simulator finish that READ?
+            time.sleep(0.01)
+        d = ScpiDmm(open_transport(server.url, name="dmm", timeout=fixed))
         d.configure()
         t0 = time.monotonic()
-        values = d.read_many(3)
+        values = d.read_many(2)
         elapsed = time.monotonic() - t0
-        assert sim.last_duration == pytest.approx(1.2)
-        assert 1.15 < elapsed < 2.0
+        assert sim.last_duration == pytest.approx(0.8)
+        assert 0.75 < elapsed < 1.6
         assert np.all(np.abs(values - 1.25) < 1e-4)
         d.close()
     finally:
