@@ -43,6 +43,7 @@ def test_interlock_trip_stops_the_wave_generator_and_the_axis(tmp_path):
     try:
         inst = Instruments(cfg)
         inst.connect()
+        inst.by_name["e709"].set_velocity(1e-3)      # to the wave's first point (95 um) in 0.1 s
         assert [n for n, _ in inst.stoppable()] == ["drive", "e709"]       # derived drive first
         rec = RunRecorder(tmp_path / "r.h5", "trip-test", {}, {"force": "N"})
         ctx = RunContext(inst, rec, {}, {})

@@ -191,6 +191,7 @@ def test_wave_generator_reads_servo_cycle_and_starts_without_a_step(served):
     sim = e709()
     sim.servo_cycle = 20e-6                      # not the old assumed 50 us: it must be read
     d = served(sim, model="E-709")
+    d.set_velocity(1e-3)                         # to the wave's first point (95 um) in 0.1 s
     plan = d.wave_sine(50.0, 10e-6, 100e-6, cycles=0)
     assert plan["servo_cycle"] == pytest.approx(20e-6) and plan["points"] == 1000
     assert sim.last_wave_step is not None and sim.last_wave_step < 1e-9

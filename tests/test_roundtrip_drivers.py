@@ -92,18 +92,18 @@ def test_pi_driver_reference_move_and_errors(bench):
         start = stage.position()
         stage.set_velocity(2e-3)
         assert stage.velocity() == pytest.approx(2e-3)
-        stage.move_to(start + 0.4e-3)
+        stage.move_to(start + 0.3e-3)                    # 0.15 s: still moving when asked
         assert not stage.on_target()
         assert stage.moving_mask() == 1 and stage.ready() is False
         stage.wait_on_target(timeout=5)
-        assert stage.position() == pytest.approx(start + 0.4e-3, abs=1e-9)
-        stage.move_by(-0.4e-3)
+        assert stage.position() == pytest.approx(start + 0.3e-3, abs=1e-9)
+        stage.move_by(-0.3e-3)
         stage.wait_on_target(timeout=5)
         assert stage.position() == pytest.approx(start, abs=1e-9)
         with pytest.raises(LimitError):
             stage.move_to(30e-3)
         stage.move_to(start + 1e-3)
-        time.sleep(0.1)
+        time.sleep(0.05)
         stage.stop()
         assert stage.on_target() and stage.position() < start + 1e-3
         assert stage.error() == 0
@@ -116,6 +116,8 @@ def test_e709_driver_in_micrometres(bench):
     try:
         assert fine.axis == "A"
         assert fine.limits() == pytest.approx((0.0, 200e-6))
+        fine.set_velocity(1e-3)                          # VEL A 1000 (um/s): 20 um in 20 ms
+        assert fine.velocity() == pytest.approx(1e-3)
         fine.move_to(20e-6)
         fine.wait_on_target(timeout=3)
         assert fine.position() == pytest.approx(20e-6, abs=1e-12)
@@ -132,10 +134,13 @@ def test_wave_generator_drive_on_the_simulated_e709():
     try:
         ctl = PIGCS2(open_transport(b.config["instruments"]["pi-e709"]["url"], "e709"), "e709", "E-709")
         drive = WaveGeneratorDrive(ctl)
+        ctl.set_velocity(1e-3)                           # to the wave's first point (95 um) in 0.1 s
         plan = drive.sine(20.0, 10e-6)
         assert plan["frequency"] == pytest.approx(20.0)
         assert ctl.wave_running()
-        pos = [ctl.position() for _ in range(300)]
+        pos, end = [], time.monotonic() + 0.25          # five periods of the served sine
+        while time.monotonic() < end or len(pos) < 60:
+            pos.append(ctl.position())
         assert max(pos) - min(pos) == pytest.approx(10e-6, rel=0.05)
         assert np.mean(pos) == pytest.approx(drive.default_centre, abs=1e-6)
         drive.stop()

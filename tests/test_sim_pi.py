@@ -90,10 +90,17 @@ def test_move_before_reference_is_error_5_then_reference_takes_time(c863):
     assert time.monotonic() - t0 > 0.1
 
 
+def _wait_on_target(c, axis, limit=3.0):
+    t0 = time.monotonic()
+    while c.ask(f"ONT? {axis}") != [f"{axis}=1"]:
+        assert time.monotonic() - t0 < limit, "never on target"
+        time.sleep(0.01)
+
+
 def _reference(c):
     c.send("FRF 1")
     while c.ask("FRF? 1") != ["1=1"]:
-        time.sleep(0.02)
+        time.sleep(0.01)
 
 
 def test_limits_error_7_and_moves_take_time(c863):
@@ -106,22 +113,19 @@ def test_limits_error_7_and_moves_take_time(c863):
     assert c.err() == 7
     start = float(c.ask("POS? 1")[0].split("=")[1])
     c.send("VEL 1 1.0")
-    c.send(f"MOV 1 {start + 0.5}")
+    c.send(f"MOV 1 {start + 0.3}")                       # 0.3 s at 1 mm/s
     assert c.err() == 0
     assert c.ask("ONT? 1") == ["1=0"]
     c.s.sendall(b"\x07")
     assert c.line() == b"\xb0"
     c.s.sendall(b"\x05")
     assert c.line() == b"1"
-    time.sleep(0.2)
+    time.sleep(0.1)
     mid = float(c.ask("POS? 1")[0].split("=")[1])
-    assert start < mid < start + 0.5
-    t0 = time.monotonic()
-    while c.ask("ONT? 1") != ["1=1"]:
-        assert time.monotonic() - t0 < 3
-        time.sleep(0.02)
-    assert float(c.ask("POS? 1")[0].split("=")[1]) == pytest.approx(start + 0.5)
-    assert float(c.ask("MOV? 1")[0].split("=")[1]) == pytest.approx(start + 0.5)
+    assert start < mid < start + 0.3
+    _wait_on_target(c, "1")
+    assert float(c.ask("POS? 1")[0].split("=")[1]) == pytest.approx(start + 0.3)
+    assert float(c.ask("MOV? 1")[0].split("=")[1]) == pytest.approx(start + 0.3)
 
 
 def test_stop_sets_error_10_and_stops_motion(c863):
@@ -129,11 +133,11 @@ def test_stop_sets_error_10_and_stops_motion(c863):
     _reference(c)
     start = float(c.ask("POS? 1")[0].split("=")[1])
     c.send(f"MOV 1 {start + 2}")
-    time.sleep(0.1)
+    time.sleep(0.05)
     c.send("STP")
     assert c.err() == 10
     p1 = float(c.ask("POS? 1")[0].split("=")[1])
-    time.sleep(0.1)
+    time.sleep(0.05)
     assert float(c.ask("POS? 1")[0].split("=")[1]) == p1 < start + 2
     assert c.ask("ONT? 1") == ["1=1"]
     c.s.sendall(b"\x18")
@@ -175,9 +179,11 @@ def test_e709_axis_names_and_micrometres():
     try:
         assert c.ask("SAI?") == ["A"]
         assert c.ask("TMX? A") == ["A=200.0000000"]
+        c.send("VEL A 1000")                              # um/s: the 150 um take 0.15 s
         c.send("MOV A 150")
         assert c.err() == 0
-        time.sleep(1.6)
+        assert c.ask("VEL? A") == ["A=1000.0000000"]
+        _wait_on_target(c, "A")
         assert float(c.ask("POS? A")[0].split("=")[1]) == pytest.approx(150.0)
     finally:
         bench.stop()
