@@ -62,16 +62,16 @@ def peer():
 
 
 def test_a_long_reply_that_keeps_flowing_outlives_the_idle_timeout(peer):
-    """Idle timeout restarts on every byte: 12 pieces 50 ms apart take 0.6 s, three times the
-    0.2 s idle timeout, and arrive whole."""
-    chunks = [b"AO" + b",+0001.00" * 50] * 11 + [b",+0002.00\r"]
+    """Idle timeout restarts on every byte: 7 pieces 50 ms apart take 0.35 s, beyond the 0.2 s
+    idle timeout, and arrive whole."""
+    chunks = [b"AO" + b",+0001.00" * 50] * 6 + [b",+0002.00\r"]
     t = peer(chunks, 0.05, timeout=0.2)
     seen = []
     t0 = time.monotonic()
     out = t.read_until(b"\r", overall=5.0, on_data=seen.append)
-    assert time.monotonic() - t0 > 0.4
+    assert time.monotonic() - t0 > 0.25
     assert out == b"".join(chunks)
-    assert b"".join(seen) == out and len(seen) >= 6
+    assert b"".join(seen) == out and len(seen) >= 4
 
 
 def test_a_stalled_reply_times_out_after_the_idle_time_with_the_partial_kept(peer):
@@ -91,19 +91,19 @@ def test_a_babbling_link_hits_the_overall_limit(peer):
     t = peer([b"+0001.00,"] * 400, 0.01, timeout=0.2)
     t0 = time.monotonic()
     with pytest.raises(InstrumentTimeout, match="overall"):
-        t.read_until(b"\r", overall=0.5)
-    assert 0.45 < time.monotonic() - t0 < 1.2
+        t.read_until(b"\r", overall=0.25)
+    assert 0.22 < time.monotonic() - t0 < 1.0
 
 
 def test_without_an_overall_limit_the_transport_timeout_caps_a_reply(peer):
     """No overall limit given: the transport's ``timeout`` caps one reply, so an ordinary read
     can never hang on a babbling link that keeps beating the idle timeout."""
-    t = peer([b"x"] * 400, 0.01, timeout=0.5)
+    t = peer([b"x"] * 400, 0.01, timeout=0.25)
     t.idle_timeout = 0.05
     t0 = time.monotonic()
     with pytest.raises(InstrumentTimeout, match="overall"):
         t.read_until(b"\r")
-    assert 0.45 < time.monotonic() - t0 < 1.2
+    assert 0.22 < time.monotonic() - t0 < 1.0
 
 
 def test_the_idle_timeout_alone_restarts_with_every_chunk(peer):
@@ -135,7 +135,7 @@ def test_over_a_pty_the_same():
     t = SerialTransport(os.ttyname(slave), timeout=0.2, name="lkg", baudrate=115200)
 
     def trickle():
-        for _ in range(8):
+        for _ in range(5):                    # 0.25 s in all, the idle timeout 0.2 s
             time.sleep(0.05)
             os.write(master, b",+0001.00" * 20)
         os.write(master, b"\r")
@@ -144,7 +144,7 @@ def test_over_a_pty_the_same():
     th.start()
     try:
         out = t.read_until(b"\r", overall=5.0)
-        assert len(out) == 8 * 20 * 9 + 1
+        assert len(out) == 5 * 20 * 9 + 1
     finally:
         th.join(2)
         t.close()

@@ -14,11 +14,11 @@ from capillab.simulators.bench import SimulatedBench
 def served():
     benches = []
 
-    def start(name="keyence-lkg3000", **kw):
+    def start(name="keyence-lkg3000", timeout=0.5, **kw):
         bench = SimulatedBench.start(name)
         benches.append(bench)
         url = bench.config["instruments"][name]["url"]
-        drv = KeyenceLKG(open_transport(url, name, timeout=0.5), name=name,
+        drv = KeyenceLKG(open_transport(url, name, timeout=timeout), name=name,
                          variant=name.split("-")[1], **kw)
         benches.append(drv)
         return bench, drv
@@ -91,7 +91,10 @@ def test_storage_download_with_progress_recovers_the_world(served):
 
 def test_lkg5000_storage_round_trip(served):
     """LK-G5000: SW,CA code 8 = 1 ms (LaserMetaData), SW,CF + SW,OK, AO,01, R0 restart."""
-    bench, d = served("keyence-lkg5000")
+    bench, d = served("keyence-lkg5000", timeout=0.2)
+    # a quicker restart than the controller's 0.6 s (tests/test_sim_keyence.py checks that one),
+    # still longer than the link's timeout: each R0 is waited for as a restart, not timed out
+    bench.instrument.r0_delay = 0.3
     frozen(bench.world, 10e-6)
     assert d.read() == pytest.approx(10e-6, abs=5e-8)
     assert d.set_sampling_period(1e-3) == 1e-3
@@ -132,7 +135,7 @@ def test_out_of_range_and_no_data_raise(served, fault):
 def test_a_stalled_download_is_noticed_within_the_idle_timeout(served):
     """Idle timeout (issue 12 item 5): a reply that stops arriving fails after download_idle,
     not after the long overall limit of a 65,536-point download."""
-    bench, d = served(download_idle=0.3)
+    bench, d = served(download_idle=0.25, timeout=0.2)     # the idle limit is the longer of the two
     d.configure_storage(100)
     d.storage_clear()
     d.storage_start()

@@ -130,7 +130,7 @@ def test_value_faults_and_a_stalled_download(lkg):
     ask(p, "AP")
     sim.stall_download = True
     p.write(b"AO,1\r")
-    p.timeout = 0.3
+    p.timeout = 0.15                     # the partial reply comes at once; then silence
     part = p.read_until(b"\r")
     assert part.startswith(b"AO,") and not part.endswith(b"\r")
 
