@@ -307,6 +307,20 @@ class SerialTransport(_Buffered):
             return b""            # a lost port: the query that follows says so
 
     def close(self) -> None:
+        from serial.urlhandler import protocol_socket
+
+        sock = self._port._socket if isinstance(self._port, protocol_socket.Serial) else None
+        if isinstance(sock, socket.socket):
+            # pyserial's socket:// close (protocol_socket.Serial.close, pyserial 3.5) sleeps
+            # 0.3 s "in case of quick reconnects"; the reconnects here keep their own waits, and
+            # reopening a lost link to stop it must not lose that time on every close
+            with contextlib.suppress(OSError):
+                sock.shutdown(socket.SHUT_RDWR)
+            with contextlib.suppress(OSError):
+                sock.close()
+            self._port._socket = None
+            self._port.is_open = False
+            return
         self._port.close()
 
 

@@ -92,6 +92,7 @@ def test_alicat_served_alone_polling_by_unit_id_and_setpoint(served, listen):
         assert m.flow() == pytest.approx(0.4 * SLPM, rel=0.02)
         other = AlicatMFC.__new__(AlicatMFC)
         other.t, other.id, other.name = link, "B", "mfc-b"
+        link.timeout = 0.1                   # unit A answers in milliseconds; B never does
         with pytest.raises(InstrumentTimeout):
             other._line("")
     finally:

@@ -61,6 +61,34 @@ def test_tcp_timeout_with_partial_reply_raises_and_discards():
     assert "lkg" in str(exc.value) and "M1" in str(exc.value)
 
 
+def test_serial_over_a_socket_hangs_up_on_close_and_opens_again():
+    """``serial+socket://`` (pyserial's socket handler): the close hangs up the connection
+    itself (the peer reads EOF), without pyserial's reconnect sleep, and the URL opens again."""
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(2)
+    hung_up = [threading.Event(), threading.Event()]
+
+    def serve():
+        for ended in hung_up:
+            conn, _ = srv.accept()
+            with conn:
+                while data := conn.recv(1024):
+                    conn.sendall(b"A +0.40\r" if data == b"A\r" else b"?\r")
+            ended.set()
+    threading.Thread(target=serve, daemon=True).start()
+    try:
+        for ended in hung_up:
+            t = open_transport(f"serial+socket://127.0.0.1:{srv.getsockname()[1]}", name="mfc", timeout=2.0)
+            assert isinstance(t, SerialTransport)
+            t.write(b"A\r")
+            assert t.read_until(b"\r") == b"A +0.40\r"
+            t.close()
+            assert ended.wait(5) and not t._port.is_open
+    finally:
+        srv.close()
+
+
 def test_read_exact():
     srv = OneShotServer(lambda d: b"\xb1\n")
     t = open_transport(f"tcp://127.0.0.1:{srv.port}")
