@@ -75,8 +75,8 @@ def test_tare_zero_and_reset(rig):
 def test_sir_streams_and_is_cancelled(rig):
     pan, sim, server, t = rig(mass=0.2)
     bal = MettlerSICS(t, name="bal")
-    out = bal.stream(5)
-    assert len(out) == 5 and all(r.mass == pytest.approx(0.2, abs=5e-6) for r in out)
+    out = bal.stream(3)                                        # at once, then 250 ms apart
+    assert len(out) == 3 and all(r.mass == pytest.approx(0.2, abs=5e-6) for r in out)
     assert not sim.repeating                                   # SI cancelled it
     assert bal.read_mass().mass == pytest.approx(0.2, abs=5e-6)
 
@@ -108,8 +108,8 @@ def test_no_stable_weight_answers_i_after_the_timeout_on_the_balances_clock():
 
 
 def test_overload_underload_and_no_stability(rig):
-    # the balance gives up on stability after 0.5 s here (its default, 3 s, is only waiting)
-    pan, sim, server, t = rig(mass=0.7, stability_timeout=0.5)
+    # the balance gives up on stability after 0.25 s here (its default, 3 s, is only waiting)
+    pan, sim, server, t = rig(mass=0.7, stability_timeout=0.25)
     bal = MettlerSICS(t, name="bal", stable_timeout=5.0)
     with pytest.raises(OutOfRange, match="overload"):
         bal.read_mass()
@@ -179,7 +179,7 @@ def test_hand_written_client_byte_for_byte(rig):
 
 
 def test_wire_faults_fail_cleanly(rig):
-    pan, sim, server, t = rig(mass=0.1, timeout=0.3)
+    pan, sim, server, t = rig(mass=0.1, timeout=0.2)          # the dropped reply waits it out
     bal = MettlerSICS(t, name="bal")
     server.set_faults(["garble@after=0:^SI$"], name="bal")
     with pytest.raises(ProtocolError):
@@ -198,6 +198,8 @@ def test_served_by_the_bench_and_built_from_its_config():
         cfg = bench.config["instruments"]["mettler-balance"]
         s = spec(cfg["driver"])
         bal = s.build(s.config(**cfg), "mettler-balance", {}, {})
+        # a 0.3 s stability window instead of the cell's 1 s: the stable read waits less
+        bench.instrument.cfg.stability_window = 0.3
         try:
             bench.world.place(0.0421)
             time.sleep(0.15)                                     # the cell's next filtered sample
