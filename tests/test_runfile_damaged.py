@@ -140,10 +140,10 @@ def test_a_swmr_read_that_hangs_is_killed_at_its_deadline(files, monkeypatch):
     returns is killed at the deadline and the file is reported damaged."""
     monkeypatch.setattr(runfile, "_CHILD", "import time\ntime.sleep(60)\n")
     t0 = time.monotonic()
-    with pytest.raises(RunFileError, match="damaged file .no SWMR read within 0.5 s"):
-        read_run(files["crashed"], timeout=0.5)
+    with pytest.raises(RunFileError, match="damaged file .no SWMR read within 0.2 s"):
+        read_run(files["crashed"], timeout=0.2)
     assert time.monotonic() - t0 < 3.0
-    read_run(files["closed"], timeout=0.5)        # a closed file never goes through the child
+    read_run(files["closed"], timeout=0.2)        # a closed file never goes through the child
 
 
 def test_crashed_file_needs_swmr_and_reads_to_its_last_flush(files):
