@@ -140,7 +140,10 @@ def test_gcs2_move_and_position(gcs2):
     dev, sim = gcs2
     axis = sim.name
     lo, hi = dev.qTMN(axis)[axis], dev.qTMX(axis)[axis]
-    target = lo + 0.3 * (hi - lo)
+    start = dev.qPOS(axis)[axis]
+    # 2 % of the range (0.5 mm on the C-863, 4 um on the E-709): far beyond the tolerance below,
+    # and a fraction of a second at the controllers' default velocities
+    target = start + 0.02 * (hi - lo) if start + 0.02 * (hi - lo) <= hi else start - 0.02 * (hi - lo)
     dev.MOV(axis, target)
     assert dev.qMOV(axis)[axis] == pytest.approx(target)
     _wait(dev, axis, timeout=60)
