@@ -90,10 +90,18 @@ def test_sigint_aborts_cleanly(tmp_path):
                              "--json", "--out", str(tmp_path), "--no-analyze"], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
-    while not list(tmp_path.glob("*.h5")):
+
+    def recording():                       # the live file holds a flushed force sample
+        files = list(tmp_path.glob("*.h5"))
+        try:
+            with h5py.File(files[0], "r", swmr=True) as f:
+                return f["streams/force/value"].shape[0] > 0
+        except (IndexError, OSError, KeyError):
+            return False
+
+    while not recording():
         assert time.monotonic() < deadline
-        time.sleep(0.2)
-    time.sleep(1.0)
+        time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 1, err
