@@ -13,6 +13,13 @@ from capillab.simulators.bench import SimulatedBench
 @pytest.mark.parametrize("name", ["pi-e816", "keysight-34461a", "agilent-33220a", "keyence-lkg5000", "pi-e709"])
 def test_served_instrument_through_its_bench_config(name):
     bench = SimulatedBench.start(name)
+    # the instruments' own waits are checked where they are the point (test_scpi_dmm.py,
+    # test_keyence_roundtrip.py, test_sim_keyence.py): here a 34461A reading takes a tenth of its
+    # 0.4 s, and the LK-G5000 restarts measuring in 0.1 s instead of 0.6 s
+    if name == "keysight-34461a":
+        bench.instrument.time_scale = 0.1
+    elif name == "keyence-lkg5000":
+        bench.instrument.r0_delay = 0.1
     try:
         inst = Instruments(bench.config)
         inst.connect()
