@@ -214,9 +214,9 @@ def test_gcs2_wave_generator(gcs2):
     dev.WAV_SIN_P(table=1, firstpoint=0, numpoints=100, append="X", center=50, amplitude=0.1 * (hi - lo),
                   offset=lo + 0.4 * (hi - lo), seglength=100)
     dev.WSL(1, 1)
-    dev.WGC(1, 2)
+    dev.WGC(1, 200)                  # 200 x 100 points x 50 us: still running when WGO? asks
     dev.WTR(1, 1, 0)
-    assert dev.qWSL(1)[1] == 1 and dev.qWGC(1)[1] == 2 and dev.qWTR(1)[1] == [1, 0]
+    assert dev.qWSL(1)[1] == 1 and dev.qWGC(1)[1] == 200 and dev.qWTR(1)[1] == [1, 0]
     assert dev.qWAV(1, 1)[1][1] == 100
     dev.WGO(1, 1)
     assert dev.qWGO(1)[1] == 1
