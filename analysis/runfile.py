@@ -19,6 +19,7 @@ import contextlib
 import json
 import math
 import os
+import select
 import struct
 import subprocess
 import sys
@@ -32,6 +33,9 @@ import numpy as np
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 SWMR_TIMEOUT = 3.0          # s: the deadline of a SWMR copy, plus the file size over COPY_RATE
+#: s a SWMR reader may take to start (Python and h5py imported) before its deadline begins:
+#: starting is not what hangs on damaged metadata, and on a busy computer it takes seconds
+START_LIMIT = 60.0
 COPY_RATE = 100e6           # B/s assumed for the SWMR copy when setting its deadline
 TRUNCATION_RETRY = 0.2      # s: a live writer's file can look truncated for an instant
 UNFINISHED = ("running", "crashed")
@@ -241,6 +245,7 @@ def _open_plain(p: Path, sb: dict):
 _CHILD = r"""
 import sys
 import h5py
+print("ready", flush=True)
 src, dst, what = sys.argv[1], sys.argv[2], sys.argv[3]
 try:
     with h5py.File(src, "r", swmr=True) as f, h5py.File(dst, "w") as g:
@@ -258,15 +263,17 @@ except Exception as exc:
 def swmr_copy(src: str | Path, dst: str | Path, timeout: float | None = None,
               attrs_only: bool = False) -> None:
     """Copy ``src`` (a file whose writer never closed it) to ``dst`` through a SWMR reader in a
-    child process, killed at the deadline (default SWMR_TIMEOUT + size / COPY_RATE)."""
+    child process, killed at the deadline (default SWMR_TIMEOUT + size / COPY_RATE), counted
+    from the moment the reader is ready to read (it says so on its stdout)."""
     src, dst = Path(src), Path(dst)
     if timeout is None:
         timeout = SWMR_TIMEOUT + src.stat().st_size / COPY_RATE
     proc = subprocess.Popen([sys.executable, "-c", _CHILD, str(src), str(dst),
                              "attrs" if attrs_only else "all"],
-                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     try:
+        _started(proc, src)
         _, err = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
         proc.kill()
@@ -280,6 +287,17 @@ def swmr_copy(src: str | Path, dst: str | Path, timeout: float | None = None,
     if proc.returncode != 0:
         why = _one_line(err) or f"exit {proc.returncode}"
         raise RunFileError(f"{src}: not readable as a live or crashed HDF5 file ({why})")
+
+
+def _started(proc: subprocess.Popen, src: Path) -> None:
+    """Wait until the SWMR reader has started (``ready``, or its end when it failed to start:
+    its exit status and stderr then say why), at most START_LIMIT."""
+    ready, _, _ = select.select([proc.stdout], [], [], START_LIMIT)
+    if not ready:
+        proc.kill()
+        proc.communicate()
+        raise RunFileError(f"{src}: the SWMR reader did not start within {START_LIMIT:g} s")
+    proc.stdout.readline()
 
 
 @contextlib.contextmanager

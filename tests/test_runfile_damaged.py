@@ -138,12 +138,20 @@ def test_foreign_file_left_open_by_a_dead_writer(tmp_path):
 def test_a_swmr_read_that_hangs_is_killed_at_its_deadline(files, monkeypatch):
     """Stands in for HDF5 spinning on damaged metadata under SWMR (issue 11): a child that never
     returns is killed at the deadline and the file is reported damaged."""
-    monkeypatch.setattr(runfile, "_CHILD", "import time\ntime.sleep(60)\n")
+    monkeypatch.setattr(runfile, "_CHILD", "import time\nprint('ready', flush=True)\ntime.sleep(60)\n")
     t0 = time.monotonic()
     with pytest.raises(RunFileError, match="damaged file .no SWMR read within 0.2 s"):
         read_run(files["crashed"], timeout=0.2)
     assert time.monotonic() - t0 < 3.0
     read_run(files["closed"], timeout=0.2)        # a closed file never goes through the child
+
+
+def test_the_deadline_starts_once_the_swmr_reader_is_ready(files, tmp_path, monkeypatch):
+    """Starting Python and h5py is not what hangs: a reader slow to start (a busy computer) is
+    given its deadline from the moment it is ready (this one takes 0.6 s to be ready, then
+    ends at once, well within its 0.5 s)."""
+    monkeypatch.setattr(runfile, "_CHILD", "import time\ntime.sleep(0.6)\nprint('ready', flush=True)\n")
+    runfile.swmr_copy(files["crashed"], tmp_path / "copy.h5", timeout=0.5)     # no RunFileError
 
 
 def test_crashed_file_needs_swmr_and_reads_to_its_last_flush(files):
@@ -282,27 +290,31 @@ def test_info_escapes_control_characters(tmp_path):
     assert json.loads(out)["operator"] == evil            # JSON keeps the text, escaped by JSON
 
 
-def test_ctrl_c_during_a_swmr_read_ends_it_and_its_child(files):
+def test_ctrl_c_during_a_swmr_read_ends_it_and_its_child(files, tmp_path):
     """Ctrl-C reaches a reader waiting on the SWMR child (it waits in Python, not in HDF5)."""
     # a shell's background job starts with SIGINT ignored, and Python then keeps it ignored:
     # the reader restores Ctrl-C's KeyboardInterrupt as a terminal gives it
     script = ("import signal, sys, time\n"
               "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
               "from capillab.analysis import runfile\n"
-              "runfile._CHILD = 'import os, time\\nprint(os.getpid(), flush=True)\\ntime.sleep(60)\\n'\n"
-              "import subprocess\n"
-              "real = subprocess.Popen\n"
-              "def popen(*a, **k):\n"
-              "    k['stdout'] = None\n"
-              "    return real(*a, **k)\n"
-              "subprocess.Popen = popen\n"
+              "runfile._CHILD = sys.argv[2]\n"
               "try:\n"
               "    runfile.read_run(sys.argv[1], timeout=30)\n"
               "except KeyboardInterrupt:\n"
               "    print('interrupted', flush=True)\n")
-    proc = subprocess.Popen([sys.executable, "-c", script, str(files["crashed"])], stdout=subprocess.PIPE,
-                            text=True)
-    child = int(proc.stdout.readline())
+    # the stand-in for a hung SWMR child leaves its pid in a file, then is ready and hangs
+    child_code = ("import os, time\n"
+                  "open(os.environ['CHILD_PID_FILE'], 'w').write(str(os.getpid()))\n"
+                  "print('ready', flush=True)\n"
+                  "time.sleep(60)\n")
+    pid_file = tmp_path / "child.pid"
+    proc = subprocess.Popen([sys.executable, "-c", script, str(files["crashed"]), child_code],
+                            stdout=subprocess.PIPE, text=True, env=dict(os.environ, CHILD_PID_FILE=str(pid_file)))
+    deadline = time.monotonic() + 60
+    while not (pid_file.exists() and pid_file.read_text()):
+        assert time.monotonic() < deadline and proc.poll() is None, "the SWMR child never started"
+        time.sleep(0.02)
+    child = int(pid_file.read_text())
     t0 = time.monotonic()
     proc.send_signal(signal.SIGINT)
     assert proc.stdout.readline().strip() == "interrupted"
