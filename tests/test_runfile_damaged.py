@@ -90,7 +90,10 @@ def test_first_kilobyte_of_a_run_file_is_exit_2_at_once(files, tmp_path, kind):
 
 
 @pytest.mark.parametrize("kind", ["closed", "crashed"])
-def test_truncated_anywhere_is_a_clear_error(files, tmp_path, kind):
+def test_truncated_anywhere_is_a_clear_error(files, tmp_path, kind, monkeypatch):
+    # a crashed file's writer flag makes a truncated file look like a live one caught mid-write,
+    # retried for TRUNCATION_RETRY (0.2 s) before it is called truncated: 20 ms do the same here
+    monkeypatch.setattr(runfile, "TRUNCATION_RETRY", 0.02)
     size = files[kind].stat().st_size
     for n in (9, 100, size // 2, size - 1):
         bad = head(files[kind], tmp_path / f"cut{n}.h5", n)
