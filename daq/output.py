@@ -38,14 +38,21 @@ def clean(obj: dict) -> dict: ...
 @overload
 def clean(obj: Any) -> Any: ...
 def clean(obj: Any) -> Any:
-    """``plain``, and NaN/inf (not JSON) become null."""
-    obj = plain(obj)
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
+    """``plain``, and NaN/inf (not JSON) become null. One pass over the tree: a result holds
+    arrays of thousands of samples, and converting each level again below every parent made
+    writing a run's results cost more than analysing it."""
     if isinstance(obj, dict):
         return {k: clean(v) for k, v in obj.items()}
-    if isinstance(obj, list):
+    if isinstance(obj, (list, tuple)):
         return [clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        if obj.dtype.kind in "biu" or (obj.dtype.kind == "f" and np.isfinite(obj).all()):
+            return obj.tolist()                  # nothing in it to null: the list as it is
+        return clean(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
     return obj
 
 

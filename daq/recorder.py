@@ -65,6 +65,29 @@ def _append(ds, n: int, arr: np.ndarray) -> None:
     ds.id.write(h5py.h5s.create_simple((m,)), fspace, np.ascontiguousarray(arr, dtype="<f8"))
 
 
+def _frame_counts(image) -> np.ndarray:
+    """A frame's grey levels as stored: x IMAGE_SCALE, rounded, within uint16; NaN as 0 and
+    +-inf at the range's ends (an invalid frame is kept and faulted)."""
+    a = np.array(image, dtype=np.float64)            # a copy: worked on in place below
+    np.multiply(a, IMAGE_SCALE, out=a)
+    np.rint(a, out=a)
+    np.clip(a, 0, 65535, out=a)                      # NaN stays NaN through clip ...
+    bad = np.isnan(a)
+    if bad.any():
+        a[bad] = 0.0                                 # ... and is stored as 0
+    return a.astype("<u2")
+
+
+def _append_frame(ds, n: int, frame: np.ndarray) -> None:
+    """Append one frame to a (frames, height, width) dataset holding ``n``: resize, then one
+    hyperslab write (the low-level API, as ``_append``)."""
+    shape = ds.shape[1:]
+    ds.resize((n + 1,) + shape)
+    fspace = ds.id.get_space()
+    fspace.select_hyperslab((n, 0, 0), (1,) + shape)
+    ds.id.write(h5py.h5s.create_simple((1,) + shape), fspace, np.ascontiguousarray(frame, dtype="<u2"))
+
+
 def unique_run_path(out_dir: str | Path, protocol: str) -> Path:
     """A new file name that never overwrites an existing run."""
     out = Path(out_dir)
@@ -221,12 +244,9 @@ class RunRecorder:
 
     def _write_frame(self, camera: str, t: float, image) -> None:
         fr, tt = self._frame_ds[camera]
-        n = fr.shape[0]
-        fr.resize((n + 1,) + fr.shape[1:])
-        fr[n] = np.clip(np.rint(np.nan_to_num(np.asarray(image, dtype=np.float64)) * IMAGE_SCALE),
-                        0, 65535).astype("<u2")   # an invalid frame is kept (as 0) and faulted
-        tt.resize((n + 1,))
-        tt[n] = t        # made durable by the next flush, with the streams (its f.flush())
+        n = tt.shape[0]
+        _append_frame(fr, n, _frame_counts(image))
+        _append(tt, n, np.array([t], dtype="<f8"))   # made durable by the next flush (its f.flush())
 
     def event(self, kind: EventKind | str, t: float | None = None, cycle: int = -1, detail: str = "",
               value: float = math.nan, units: str = "") -> None:

@@ -287,11 +287,12 @@ def _results_written(path, protocol: str, result: dict) -> bool:
     from .output import clean
     from .recorder import write_results
 
+    result = clean(result)           # once: the three writers below only read it
     try:
-        write_version(path, clean(result), {}, {}, number=0)   # v000: the run's own
+        write_version(path, result, {}, {}, number=0)   # v000: the run's own
         with h5py.File(path, "r+") as f:
-            write_results(f, clean(result))
-            write_default_plot(f, protocol, clean(result))
+            write_results(f, result)
+            write_default_plot(f, protocol, result)
     except (OSError, RuntimeError) as exc:
         if not is_enospc(exc):
             raise
