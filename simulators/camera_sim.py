@@ -12,12 +12,30 @@ garbage; ``drop`` loses a frame (the index skips one); ``slow`` / ``delay`` retu
 ``close`` raises ConnectionError on every grab."""
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 
 from capillab import clock as _clock
 
 from . import render as synth
 from .faults import FaultableInstrument, frame_faults, spoil_frame
+
+#: the noiseless images already rendered, by everything they are a function of (the scene
+#: without its noise, the view, the gauge and the pixel size): a 1024 x 768 scene costs about
+#: 0.1 s to render, and a fault matrix builds the same bench dozens of times
+_RENDERED: dict[tuple, tuple[np.ndarray, dict]] = {}
+
+
+def _key(value):
+    """A hashable stand-in for a scene field (arrays by their bytes)."""
+    if isinstance(value, np.ndarray):
+        return ("array", value.shape, value.dtype.str, hashlib.sha1(np.ascontiguousarray(value).tobytes()).hexdigest())
+    if isinstance(value, dict):
+        return ("dict", tuple(sorted((k, _key(v)) for k, v in value.items())))
+    if isinstance(value, (list, tuple)):
+        return ("seq", tuple(_key(v) for v in value))
+    return value
 
 
 class _Frame:
@@ -43,19 +61,30 @@ class SimulatedCamera(FaultableInstrument):
 
     def _clean(self, view: str):
         if view not in self._cache:
-            quiet = synth.Scene(**{**self.scene.__dict__, "noise": 0.0})
-            if view == "gauge":
-                img, truth = synth.render_gauge(quiet.width, quiet.height, self.gauge / self.true_pixel_size,
-                                                tilt=0.5, blur=quiet.blur, noise=0.0)
-                truth = {"gauge_thickness_px": truth["thickness"], "pixel_size": self.true_pixel_size}
-            else:
-                img, truth = synth.render(quiet, wet=view == "wet")
-                k = self.true_pixel_size
-                truth = {"gap": truth["gap"] * k, "pixel_size": k, **(
-                    {"volume": truth["volume"] * k ** 3, "contact_angle_top": truth["theta_top"],
-                     "contact_angle_bottom": truth["theta_bottom"]} if view == "wet" else {})}
-            self._cache[view] = (img, truth)
+            key = (view, self.gauge, self.true_pixel_size, _key({**self.scene.__dict__, "noise": 0.0}))
+            if key not in _RENDERED:
+                if len(_RENDERED) >= 8:
+                    _RENDERED.pop(next(iter(_RENDERED)))
+                _RENDERED[key] = self._render(view)
+            self._cache[view] = _RENDERED[key]
         return self._cache[view]
+
+    def _render(self, view: str) -> tuple[np.ndarray, dict]:
+        """The noiseless image of ``view`` (read-only: every camera with this scene shares it)
+        and its truth."""
+        quiet = synth.Scene(**{**self.scene.__dict__, "noise": 0.0})
+        if view == "gauge":
+            img, truth = synth.render_gauge(quiet.width, quiet.height, self.gauge / self.true_pixel_size,
+                                            tilt=0.5, blur=quiet.blur, noise=0.0)
+            truth = {"gauge_thickness_px": truth["thickness"], "pixel_size": self.true_pixel_size}
+        else:
+            img, truth = synth.render(quiet, wet=view == "wet")
+            k = self.true_pixel_size
+            truth = {"gap": truth["gap"] * k, "pixel_size": k, **(
+                {"volume": truth["volume"] * k ** 3, "contact_angle_top": truth["theta_top"],
+                 "contact_angle_bottom": truth["theta_bottom"]} if view == "wet" else {})}
+        img.setflags(write=False)
+        return img, truth
 
     def grab(self):
         hits = frame_faults(self.faults, self.name)

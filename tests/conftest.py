@@ -6,6 +6,13 @@ from pathlib import Path
 
 import pytest
 
+# one BLAS thread per test process, set before numpy loads (neither pytest nor a plugin
+# imports it): the suite runs two xdist workers on two cores, where OpenBLAS's second thread
+# only spins against the other worker; the simulated runs and their fits use small matrices
+# (a 400 x 400 solve: 77 ms of CPU on two threads, 2.4 ms on one; the harmonic LIGHT runs,
+# seeds 1-3: 2.2 -> 1.2 s CPU, the same numbers). The workers and the CLI children inherit it.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 sys.path.insert(0, str(Path(__file__).parent))
 
 # cf_units sets LC_NUMERIC to "C" while it loads UDUNITS-2 and then restores what
