@@ -25,6 +25,7 @@ liquid (the solids are wider than the bridge).
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -34,6 +35,7 @@ from .budget import combine, component, pixel_size_scale, relative, sample_input
 from .errors import ModelError
 from .events import EventKind
 from .liquids import liquid as find_liquid
+from .model_cache import disk_memo
 
 REFERENCE_NOTE = ("recorded, not used: the top solid moves with the gap, so the frames' faces are "
                   "found in each frame's own columns outside the liquid")
@@ -119,9 +121,17 @@ def cycle_liquid(rows: list[dict]) -> dict:
 def model_force(radius: float, volume: float, gamma: float, theta_top_deg: float,
                 theta_bottom_deg: float) -> float:
     """The non-pinned sphere/plane meniscus's pull at solid contact (N, positive attractive)."""
+    return _model_force(float(radius), float(volume), float(gamma), float(theta_top_deg), float(theta_bottom_deg))
+
+
+@functools.lru_cache(maxsize=256)
+@disk_memo("pull-off-frames", ("capillab.analysis.pulloff_frames", "capillab.analysis.nonpinned"))
+def _model_force(radius: float, volume: float, gamma: float, theta_top_deg: float, theta_bottom_deg: float) -> float:
+    # a pure function of five numbers measured on a run's frames, some 30 ms a solve and six
+    # solves a cycle: a reanalysis of the same run (capillab analyze, a report) finds them again
     sol = nonpinned.solve_meniscus(nonpinned.Sphere(radius), 0.0, volume, gamma,
                                    math.radians(theta_top_deg), math.radians(theta_bottom_deg))
-    return -sol.force
+    return float(-sol.force)
 
 
 def model_with_uncertainty(radius: float, gamma: float, volume: float, volume_std: float,

@@ -49,6 +49,11 @@ class OpticalLeverSensor:
     # --- volts -> signal -> deflection -----------------------------------------------------
     def signal(self, diff, total):
         """Normalised difference (V) of difference and sum volts (arrays or numbers)."""
+        if (isinstance(diff, float) and isinstance(total, float) and math.isfinite(diff)
+                and math.isfinite(total) and total >= self.min_sum):
+            # one good sample (a float, or numpy's float64, which is one): the arithmetic below
+            # without numpy's per-call cost, paid thousands of times by a force curve
+            return diff * self.sum_reference / total
         diff = np.asarray(diff, dtype=float)
         total = np.asarray(total, dtype=float)
         if not (np.all(np.isfinite(diff)) and np.all(np.isfinite(total))):

@@ -398,6 +398,8 @@ class NanoWorld:
         """(diff, sum) photodiode volts at ``times`` (time.monotonic clock)."""
         cfg = self.cfg
         times = np.asarray(times, dtype=float)
+        if len(times) == 1:
+            return self._signal_one(float(times[0]))
         with self.lock:
             tw = times - self.t0
             if len(tw) == 1:
@@ -410,6 +412,18 @@ class NanoWorld:
         total = cfg.sum_volts + self.rng.normal(0.0, cfg.sum_noise, len(tw))
         diff = (self.sensitivity * x + cfg.diff_offset) * total / cfg.sum_reference
         return diff + self.rng.normal(0.0, cfg.diff_noise, len(tw)), total
+
+    def _signal_one(self, t: float):
+        """``_signals`` at one instant, in floats (a single read, thousands in a force curve):
+        the same draws from the same generator and the same arithmetic as the arrays'."""
+        cfg = self.cfg
+        with self.lock:
+            static = self._update(t - self.t0)
+            temp = self.box.temperature() if self.box is not None else 293.15
+            x = static + self.rng.normal(0.0, math.sqrt(self.thermal_variance(temp)))
+        total = cfg.sum_volts + self.rng.normal(0.0, cfg.sum_noise)
+        diff = (self.sensitivity * x + cfg.diff_offset) * total / cfg.sum_reference
+        return np.array([diff + self.rng.normal(0.0, cfg.diff_noise)]), np.array([total])
 
     def channels(self) -> dict:
         """Channel functions for a SimulatedVoltageInput: ``diff`` then ``sum`` at the same times."""

@@ -34,22 +34,32 @@ def _meridian(r, psi, P):
 
 
 def _rk4(state, ds, P):
+    """One classical RK4 step of the meridian (``_meridian``: r', z', psi', volume'), None
+    where a stage's radius is not positive. Written out stage by stage: the camera takes some
+    thousand of these per frame, and the calls and tuples of a generic step cost more than its
+    arithmetic (the same operations in the same order: the same numbers)."""
     r, z, psi, v = state
-    k1 = _meridian(r, psi, P)
-    r2, p2 = r + 0.5 * ds * k1[0], psi + 0.5 * ds * k1[2]
+    sin, cos, pi = math.sin, math.cos, math.pi
+    half = 0.5 * ds
+    s1 = sin(psi)
+    c1, q1, w1 = cos(psi), P - s1 / r, pi * r * r * s1
+    r2, p2 = r + half * c1, psi + half * q1
     if r2 <= 0:
         return None
-    k2 = _meridian(r2, p2, P)
-    r3, p3 = r + 0.5 * ds * k2[0], psi + 0.5 * ds * k2[2]
+    s2 = sin(p2)
+    c2, q2, w2 = cos(p2), P - s2 / r2, pi * r2 * r2 * s2
+    r3, p3 = r + half * c2, psi + half * q2
     if r3 <= 0:
         return None
-    k3 = _meridian(r3, p3, P)
-    r4, p4 = r + ds * k3[0], psi + ds * k3[2]
+    s3 = sin(p3)
+    c3, q3, w3 = cos(p3), P - s3 / r3, pi * r3 * r3 * s3
+    r4, p4 = r + ds * c3, psi + ds * q3
     if r4 <= 0:
         return None
-    k4 = _meridian(r4, p4, P)
-    return tuple(y + ds * (a + 2 * b + 2 * c + d) / 6
-                 for y, a, b, c, d in zip(state, k1, k2, k3, k4))
+    s4 = sin(p4)
+    c4, q4, w4 = cos(p4), P - s4 / r4, pi * r4 * r4 * s4
+    return (r + ds * (c1 + 2 * c2 + 2 * c3 + c4) / 6, z + ds * (s1 + 2 * s2 + 2 * s3 + s4) / 6,
+            psi + ds * (q1 + 2 * q2 + 2 * q3 + q4) / 6, v + ds * (w1 + 2 * w2 + 2 * w3 + w4) / 6)
 
 
 def climb(r_b: float, theta_b: float, P: float, h: float, keep: bool = False):
