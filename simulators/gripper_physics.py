@@ -79,21 +79,28 @@ def climb(r_b: float, theta_b: float, P: float, gap: float, steps: int = 100, de
     ``dense``, also the arrays z, r. Angles in rad. NaNs if the meridian pinches or turns."""
     dz = gap / steps
     r, psi, v = r_b, math.pi - theta_b, 0.0
-
-    def f(r, psi):
-        s = math.sin(psi)
-        return math.cos(psi) / s, (P - s / r) / s, math.pi * r * r
-
+    # RK4 in z of (r' = cot psi, psi' = (P - sin psi / r) / sin psi, v' = pi r^2), its four
+    # stages written out: the same operations in the same order as a generic step, without
+    # its calls and tuples (the bench's solver climbs thousands of times a run)
+    sin, cos, pi = math.sin, math.cos, math.pi
+    half, sixth, top = 0.5 * dz, dz / 6, math.pi - 0.02
     zs, rs = [0.0], [r]
     for i in range(steps):
-        k1 = f(r, psi)
-        k2 = f(r + 0.5 * dz * k1[0], psi + 0.5 * dz * k1[1])
-        k3 = f(r + 0.5 * dz * k2[0], psi + 0.5 * dz * k2[1])
-        k4 = f(r + dz * k3[0], psi + dz * k3[1])
-        r += dz / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-        psi += dz / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        v += dz / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
-        if not (r > 0 and 0.02 < psi < math.pi - 0.02):
+        s = sin(psi)
+        a1, b1, c1 = cos(psi) / s, (P - s / r) / s, pi * r * r
+        r2, p2 = r + half * a1, psi + half * b1
+        s = sin(p2)
+        a2, b2, c2 = cos(p2) / s, (P - s / r2) / s, pi * r2 * r2
+        r3, p3 = r + half * a2, psi + half * b2
+        s = sin(p3)
+        a3, b3, c3 = cos(p3) / s, (P - s / r3) / s, pi * r3 * r3
+        r4, p4 = r + dz * a3, psi + dz * b3
+        s = sin(p4)
+        a4, b4, c4 = cos(p4) / s, (P - s / r4) / s, pi * r4 * r4
+        r += sixth * (a1 + 2 * a2 + 2 * a3 + a4)
+        psi += sixth * (b1 + 2 * b2 + 2 * b3 + b4)
+        v += sixth * (c1 + 2 * c2 + 2 * c3 + c4)
+        if not (r > 0 and 0.02 < psi < top):
             nan = (math.nan, math.nan, math.nan)
             return (*nan, None, None) if dense else nan
         if dense:

@@ -158,10 +158,11 @@ class Contact:
         if fx.deflection(self.external) + st.after(0.0) >= z:
             force = 0.0
         else:
+            reach = self._reach()
             lo, hi = 0.0, fx.k * (z + st.travel + fx.h + 1e-6) + abs(self.external)
             for _ in range(64):
                 mid = 0.5 * (lo + hi)
-                if fx.deflection(self.external + mid) + st.after(mid) < z:
+                if reach(mid) < z:
                     lo = mid
                 else:
                     hi = mid
@@ -170,6 +171,32 @@ class Contact:
         st.u = st.after(force)
         self.force = force
         self._solved = (z, self.external)
+
+
+    def _reach(self):
+        """force -> fx.deflection(external + force) + st.after(force) with the flexure's and
+        the setting's present state bound once: the same arithmetic as those methods, without
+        their calls and lookups (64 bisection steps a sample)."""
+        fx, st = self.flexure, self.setting
+        k, h, p, external = fx.k, fx.h, fx.p, self.external
+        u0, friction, preload, ks = st.u, st.Ff, st.F0, st.ks
+        u_min, travel, kc, centring = st.u_min, st.travel, st.kc, st.centring
+        copysign = math.copysign
+
+        def position_for(f: float) -> float:
+            if centring is None:
+                u = max(0.0, (f - preload) / ks)
+            else:
+                a = abs(f)
+                u = a / (kc + ks) if a <= preload + ks * centring else (a - preload) / ks
+                u = copysign(u, f)
+            return min(max(u, u_min), travel)
+
+        def reach(force: float) -> float:
+            y = (external + force) / k
+            deflection = min(max(p, y - h / 2), y + h / 2)
+            return deflection + min(max(u0, position_for(force - friction)), position_for(force + friction))
+        return reach
 
 
 class Roughness:
