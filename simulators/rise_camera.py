@@ -141,7 +141,7 @@ class RiseCamera(FaultableInstrument):
         imgs = []
         truth = {}
         for ti in subs:
-            si, ai, ei = one(ti)
+            si, ai, ei = (s, apex, end) if ti == t else one(ti)     # the instant t is solved already
             img, tr = render_tube(self.width, self.height, self.axis, bore, outer, bath, ei, ai,
                                   math.degrees(si["theta"]), noise=0.0)
             imgs.append(img)
