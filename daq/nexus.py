@@ -34,8 +34,10 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import hashlib
 import json
 import math
+import os
 import tomllib
 
 import h5py
@@ -49,6 +51,39 @@ RAW_GROUPS = ("streams", "results", "analyses", "images")
 
 
 _text = h5.attr_text
+
+#: the root attributes each of these /entry groups is made of, and nothing else
+_SOURCES = {"sample": ("sample", "sample_units", "liquid"),
+            "instrument": ("instruments", "bench_config", "simulated")}
+#: (file, group) -> the fingerprint of its sources when this process last wrote it: a run's
+#: entry is written when its file closes and again with its results moments later, and these
+#: two groups (some 70 datasets, most of the cost of a rewrite) come out the same both times
+_WRITTEN: dict[tuple[str, str], str] = {}
+
+
+def _file_key(f: h5py.File) -> str:
+    return f"{os.path.realpath(f.filename)}#{_text(f.attrs.get('uid', ''))}"
+
+
+def _fingerprint(f: h5py.File, keys: tuple[str, ...]) -> str:
+    return hashlib.sha256(json.dumps([_text(f.attrs.get(k, "")) for k in keys]).encode()).hexdigest()
+
+
+def _keep_unchanged(f: h5py.File) -> dict[str, str]:
+    """The groups of the present /entry that this process wrote from the same sources as now,
+    moved aside (to the root, under temporary names) to be put back instead of written again:
+    {part: temporary path}."""
+    kept: dict[str, str] = {}
+    if "entry" not in f:
+        return kept
+    for part, keys in _SOURCES.items():
+        if f"entry/{part}" in f and _WRITTEN.get((_file_key(f), part)) == _fingerprint(f, keys):
+            aside = f"_nexus_rewrite_{part}"
+            if aside in f:
+                del f[aside]
+            f.move(f"entry/{part}", aside)
+            kept[part] = aside
+    return kept
 
 
 def _json_attr(f: h5py.File, key: str, default=None):
@@ -398,13 +433,26 @@ def write_default_plot(f: h5py.File, protocol: str, results: dict | None) -> Non
     f.attrs["creator"] = "capillab"
     f.attrs["creator_version"] = __version__
     f.attrs["HDF_version"] = h5py.version.hdf5_version
-    if "entry" in f:
-        del f["entry"]
-    entry = f.create_group("entry")
-    entry.attrs["NX_class"] = "NXentry"
-    _entry_fields(f, entry, protocol)
-    _sample(f, entry)
-    _instrument(f, entry)
+    kept = _keep_unchanged(f)
+    try:
+        if "entry" in f:
+            del f["entry"]
+        entry = f.create_group("entry")
+        entry.attrs["NX_class"] = "NXentry"
+        _entry_fields(f, entry, protocol)
+        for part, write in (("sample", _sample), ("instrument", _instrument)):
+            if part in kept:
+                f.move(kept.pop(part), f"entry/{part}")
+            else:
+                write(f, entry)
+            if part in entry:
+                if len(_WRITTEN) > 512:
+                    _WRITTEN.clear()
+                _WRITTEN[(_file_key(f), part)] = _fingerprint(f, _SOURCES[part])
+    finally:
+        for aside in kept.values():        # not put back (a failed write): no stray group
+            if aside in f:
+                del f[aside]
     _parameters(f, entry)
     _user(f, entry)
     _links(f, entry)
