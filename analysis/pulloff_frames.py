@@ -25,7 +25,9 @@ liquid (the solids are wider than the bridge).
 """
 from __future__ import annotations
 
+import copy
 import functools
+import hashlib
 import math
 
 import numpy as np
@@ -62,7 +64,6 @@ def _match(times: np.ndarray, events: list) -> list[tuple[int, object]]:
 def measure_frames(run) -> dict[int, list[dict]]:
     """Per cycle, the image measurement of each of its frames (with ``phase`` and ``travel``);
     empty when the run holds no frames."""
-    from .image.measure import measure
     from .runfile import RunFileError, read_frames
 
     try:
@@ -76,10 +77,29 @@ def measure_frames(run) -> dict[int, list[dict]]:
     for i, e in _match(np.asarray(times), events):
         if e.kind != str(EventKind.FRAME) or e.cycle < 0:
             continue
-        m = measure(frames[i], None, mode="bridge", pixel_size=size)
+        m = _measured(frames[i], size)
         m.update(phase=e.detail, travel=e.value, time=float(times[i]), pixel_size=size)
         out.setdefault(e.cycle, []).append(m)
     return out
+
+
+#: the bridge measurements of frames already measured by this process, by the frame's bytes
+#: and pixel size: a pure function of both (analysis.image.measure), a second or so for a
+#: run's frames, which a reanalysis (capillab analyze, a campaign's) reads again unchanged
+_MEASURED: dict[tuple, dict] = {}
+
+
+def _measured(frame: np.ndarray, pixel_size) -> dict:
+    """``measure(frame, None, mode="bridge", pixel_size=pixel_size)``, a fresh copy each call."""
+    from .image.measure import measure
+
+    frame = np.ascontiguousarray(frame)
+    key = (frame.shape, frame.dtype.str, hashlib.sha256(frame.tobytes()).hexdigest(), repr(pixel_size))
+    if key not in _MEASURED:
+        if len(_MEASURED) >= 256:
+            _MEASURED.pop(next(iter(_MEASURED)))
+        _MEASURED[key] = measure(frame, None, mode="bridge", pixel_size=pixel_size)
+    return copy.deepcopy(_MEASURED[key])
 
 
 def _angle(rows: list[dict], face: str) -> tuple[float, float]:
