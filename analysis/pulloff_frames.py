@@ -25,6 +25,9 @@ liquid (the solids are wider than the bridge).
 """
 from __future__ import annotations
 
+import copy
+import functools
+import hashlib
 import math
 
 import numpy as np
@@ -34,6 +37,7 @@ from .budget import combine, component, pixel_size_scale, relative, sample_input
 from .errors import ModelError
 from .events import EventKind
 from .liquids import liquid as find_liquid
+from .model_cache import disk_memo
 
 REFERENCE_NOTE = ("recorded, not used: the top solid moves with the gap, so the frames' faces are "
                   "found in each frame's own columns outside the liquid")
@@ -60,7 +64,6 @@ def _match(times: np.ndarray, events: list) -> list[tuple[int, object]]:
 def measure_frames(run) -> dict[int, list[dict]]:
     """Per cycle, the image measurement of each of its frames (with ``phase`` and ``travel``);
     empty when the run holds no frames."""
-    from .image.measure import measure
     from .runfile import RunFileError, read_frames
 
     try:
@@ -74,10 +77,29 @@ def measure_frames(run) -> dict[int, list[dict]]:
     for i, e in _match(np.asarray(times), events):
         if e.kind != str(EventKind.FRAME) or e.cycle < 0:
             continue
-        m = measure(frames[i], None, mode="bridge", pixel_size=size)
+        m = _measured(frames[i], size)
         m.update(phase=e.detail, travel=e.value, time=float(times[i]), pixel_size=size)
         out.setdefault(e.cycle, []).append(m)
     return out
+
+
+#: the bridge measurements of frames already measured by this process, by the frame's bytes
+#: and pixel size: a pure function of both (analysis.image.measure), a second or so for a
+#: run's frames, which a reanalysis (capillab analyze, a campaign's) reads again unchanged
+_MEASURED: dict[tuple, dict] = {}
+
+
+def _measured(frame: np.ndarray, pixel_size) -> dict:
+    """``measure(frame, None, mode="bridge", pixel_size=pixel_size)``, a fresh copy each call."""
+    from .image.measure import measure
+
+    frame = np.ascontiguousarray(frame)
+    key = (frame.shape, frame.dtype.str, hashlib.sha256(frame.tobytes()).hexdigest(), repr(pixel_size))
+    if key not in _MEASURED:
+        if len(_MEASURED) >= 256:
+            _MEASURED.pop(next(iter(_MEASURED)))
+        _MEASURED[key] = measure(frame, None, mode="bridge", pixel_size=pixel_size)
+    return copy.deepcopy(_MEASURED[key])
 
 
 def _angle(rows: list[dict], face: str) -> tuple[float, float]:
@@ -119,9 +141,17 @@ def cycle_liquid(rows: list[dict]) -> dict:
 def model_force(radius: float, volume: float, gamma: float, theta_top_deg: float,
                 theta_bottom_deg: float) -> float:
     """The non-pinned sphere/plane meniscus's pull at solid contact (N, positive attractive)."""
+    return _model_force(float(radius), float(volume), float(gamma), float(theta_top_deg), float(theta_bottom_deg))
+
+
+@functools.lru_cache(maxsize=256)
+@disk_memo("pull-off-frames", ("capillab.analysis.pulloff_frames", "capillab.analysis.nonpinned"))
+def _model_force(radius: float, volume: float, gamma: float, theta_top_deg: float, theta_bottom_deg: float) -> float:
+    # a pure function of five numbers measured on a run's frames, some 30 ms a solve and six
+    # solves a cycle: a reanalysis of the same run (capillab analyze, a report) finds them again
     sol = nonpinned.solve_meniscus(nonpinned.Sphere(radius), 0.0, volume, gamma,
                                    math.radians(theta_top_deg), math.radians(theta_bottom_deg))
-    return -sol.force
+    return float(-sol.force)
 
 
 def model_with_uncertainty(radius: float, gamma: float, volume: float, volume_std: float,
