@@ -168,6 +168,8 @@ class AcousticWorld:
         self.axis = stage_axis
         self.seed = seed
         self.generator = generator
+        # the instruments' noise: drawn from the seed too, so one seed gives one run
+        self.noise = np.random.default_rng([seed, zlib.crc32(b"instrument noise")])
         parts: dict = {}
         self.L_r = _draw(seed, "reflector_distance", cfg.reflector_distance, 0.002, parts)
         self.wire_length = _draw(seed, "wire_length", cfg.wire_length, 0.004, parts)
@@ -401,16 +403,14 @@ class AcousticWorld:
     def microphone_volts(self, t) -> np.ndarray:
         """The conditioning amplifier's detected level: true sensitivity x gain x P0 + noise."""
         p = self.pressure()
-        rng = np.random.default_rng()
-        return self.mic_sensitivity * self.cfg.mic_gain * (p + rng.normal(0.0, 2.0, len(t)))
+        return self.mic_sensitivity * self.cfg.mic_gain * (p + self.noise.normal(0.0, 2.0, len(t)))
 
     def base_sensor_volts(self, t) -> np.ndarray:
         """The LC-2440's analog output on the wire base: mid-range at the plumb position
         (``base_sensor_zero``, levitator frame), saturated at +-10 V beyond its +-3 mm."""
         t = np.asarray(t, dtype=float)
-        rng = np.random.default_rng()
         x = np.array([self.base(ti) for ti in t]) - self.base_sensor_zero
-        v = x / self.cfg.base_sensor_scale + rng.normal(0.0, 0.2e-6 / self.cfg.base_sensor_scale, len(t))
+        v = x / self.cfg.base_sensor_scale + self.noise.normal(0.0, 0.2e-6 / self.cfg.base_sensor_scale, len(t))
         return np.clip(v, -10.0, 10.0)
 
     base_sensor_zero = 0.0

@@ -120,6 +120,18 @@ def test_no_module_keeps_its_own_wall_clock():
     assert hits == []
 
 
+def test_no_simulator_draws_from_an_unseeded_generator():
+    """A simulated world's noise comes from its seed: ``default_rng()`` without one (or numpy's
+    and the standard library's global generators) would make the same seed give another run.
+    The acoustic world's microphone and base sensor once drew from ``default_rng()``."""
+    pattern = re.compile(r"default_rng\(\s*\)|\bnp\.random\.(normal|uniform|rand|randn|random|standard_normal)\("
+                         r"|\brandom\.(random|gauss|uniform|randint)\(")
+    hits = [f"{path.relative_to(ROOT)}:{n}: {line.strip()}"
+            for path in sorted((ROOT / "simulators").rglob("*.py"))
+            for n, line in enumerate(path.read_text().splitlines(), 1) if pattern.search(line)]
+    assert hits == []
+
+
 def _streams(path):
     import h5py
 
