@@ -10,6 +10,7 @@ import numpy as np
 from . import nonpinned
 from .errors import ModelError
 from .liquids import liquid
+from .model_cache import disk_memo
 from .runfile import Run
 
 STYLE = {"figure.figsize": (6.4, 4.0), "figure.dpi": 110, "axes.grid": True, "grid.alpha": 0.3,
@@ -116,7 +117,14 @@ def pulloff_model_curve(sample: dict, rupture: float, points: int = 16):
 
 @functools.lru_cache(maxsize=32)
 def _meniscus_curve(gamma, radius, volume, th1, th2, rupture, points):
-    # cached: a campaign's reports share their samples, and each solve traces the branch
+    points = _meniscus_points(gamma, radius, volume, th1, th2, rupture, points)
+    return None if points is None else (np.array(points[0], float), np.array(points[1], float))
+
+
+@disk_memo("pull-off-curve", ("capillab.analysis.figures", "capillab.analysis.nonpinned"))
+def _meniscus_points(gamma, radius, volume, th1, th2, rupture, points):
+    # kept in memory and on disk (analysis/model_cache.py): a campaign's reports, and each
+    # process that draws the same sample, share it, and each solve traces the branch
     if not (math.isfinite(rupture) and rupture > 0):
         return None
     gaps = np.linspace(0.0, rupture, points)
@@ -124,8 +132,8 @@ def _meniscus_curve(gamma, radius, volume, th1, th2, rupture, points):
         sols = nonpinned.force_distance(nonpinned.Sphere(radius), gaps, volume, gamma, th1, th2)
     except (ModelError, ValueError):
         return None
-    kept = [(g, sol.force) for g, sol in zip(gaps, sols) if sol is not None]
-    return (np.array([g for g, _ in kept]), np.array([f for _, f in kept])) if len(kept) > 2 else None
+    kept = [(float(g), float(sol.force)) for g, sol in zip(gaps, sols) if sol is not None]
+    return [[g for g, _ in kept], [f for _, f in kept]] if len(kept) > 2 else None
 
 
 def _pulloff_model_and_points(ax, run: Run, result: dict) -> None:

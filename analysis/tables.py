@@ -288,7 +288,17 @@ def _tidy(run: Run):
     return pd.concat(parts, ignore_index=True)
 
 
-def export(run: Run, out_dir: str | Path, fmt: str = "csv") -> list[Path]:
+def netcdf_writer() -> str:
+    """The xarray engine that writes netCDF: netCDF4 (Unidata's own C library, the reference
+    implementation; about five times less CPU per variable) when it is installed, else
+    h5netcdf (a dependency; Python over h5py). Both write the same netCDF4/HDF5 format, which
+    either reads."""
+    import importlib.util
+
+    return "netcdf4" if importlib.util.find_spec("netCDF4") is not None else "h5netcdf"
+
+
+def export(run: Run, out_dir: str | Path, fmt: str = "csv", netcdf_engine: str | None = None) -> list[Path]:
     """The run as files other tools read, each carrying the run's uid and metadata:
 
     - ``csv``: one file per stream (``time (s)``, ``<name> (<units>)``), ``.events.csv``,
@@ -296,8 +306,8 @@ def export(run: Run, out_dir: str | Path, fmt: str = "csv") -> list[Path]:
     - ``parquet``: the same tables as Parquet, plain column names with ``units`` in each
       field's metadata and the run's metadata (``capillab``, JSON) in the schema's, plus the
       sidecar;
-    - ``netcdf``: one netCDF4/HDF5 file (engine h5netcdf) holding streams, events, results and
-      sample, CF-style (:func:`to_netcdf_dataset`);
+    - ``netcdf``: one netCDF4/HDF5 file holding streams, events, results and sample, CF-style
+      (:func:`to_netcdf_dataset`), written by ``netcdf_engine`` (default :func:`netcdf_writer`);
     - ``tidy-csv``: one CSV, a ``# key: value`` metadata header then one row per stream sample,
       event and result (kind, name, time, value, units, cycle, detail).
     """
@@ -316,7 +326,8 @@ def export(run: Run, out_dir: str | Path, fmt: str = "csv") -> list[Path]:
         # text as character arrays (CF 1.8, section 2.2): readers and checkers that know no
         # variable-length strings (the CF checker, netCDF-3 era tools) read them too
         enc = {n: {"dtype": "S1"} for n in ("event_kind", "event_detail", "event_units")}
-        ds.to_netcdf(p, engine="h5netcdf", encoding=enc, invalid_netcdf=False)
+        engine = netcdf_engine or netcdf_writer()
+        ds.to_netcdf(p, engine=engine, encoding=enc, **({"invalid_netcdf": False} if engine == "h5netcdf" else {}))
         return [p]
     if fmt == "tidy-csv":
         p = out / f"{stem}.tidy.csv"

@@ -177,6 +177,17 @@ def _figures_of(run, result: dict) -> dict:
     return figures_for(run, result, views.nexus_plot, views.figures, views.model_curve, views.headline)
 
 
+def _tight_bbox(fig):
+    """The figure's tight bounding box (inches, padded by ``savefig.pad_inches``), laid out once
+    for every file written from it: ``savefig(bbox_inches="tight")`` lays the whole figure out
+    again, ticks and text, before each file it writes."""
+    from matplotlib import rcParams
+
+    fig.draw_without_rendering()
+    pad = rcParams["savefig.pad_inches"]
+    return fig.get_tightbbox().padded(pad, pad)
+
+
 def _write_pdf(target: Path, heading: str, figs: dict, tables) -> None:
     from matplotlib.backends.backend_pdf import PdfPages
 
@@ -202,10 +213,12 @@ def _write_html(target: Path, stem: str, heading: str, figs: dict, tables, resul
     parts += _budget_html(result)
     parts.append("<h2>Figures</h2>")
     for name, fig in figs.items():
+        # one layout and one raster per figure: the embedded PNG is the file beside the page
+        bbox = _tight_bbox(fig)
         buf = io.BytesIO()
-        fig.savefig(buf, format="png")
-        fig.savefig(target.parent / f"{stem}.{name}.png")
-        fig.savefig(target.parent / f"{stem}.{name}.svg")
+        fig.savefig(buf, format="png", bbox_inches=bbox)
+        (target.parent / f"{stem}.{name}.png").write_bytes(buf.getvalue())
+        fig.savefig(target.parent / f"{stem}.{name}.svg", bbox_inches=bbox)
         data = base64.b64encode(buf.getvalue()).decode()
         parts.append(f"<figure><img alt='{name}' src='data:image/png;base64,{data}'>"
                      f"<figcaption>{html.escape(name)}</figcaption></figure>")

@@ -18,10 +18,14 @@ def run(tmp_path_factory):
     return read_run(make_run(tmp_path_factory.mktemp("exp") / "p.h5"))
 
 
-def test_netcdf_is_netcdf4_and_cf(run, tmp_path):
+@pytest.mark.parametrize("writer", ["h5netcdf", "netcdf4"])
+def test_netcdf_is_netcdf4_and_cf(run, tmp_path, writer):
+    """Whichever engine writes it (tables.netcdf_writer picks netCDF4 when installed, h5netcdf
+    otherwise), the file is the same to both readers."""
     xr = pytest.importorskip("xarray")
     pytest.importorskip("h5netcdf")
-    (p,) = tables.export(run, tmp_path, "netcdf")
+    pytest.importorskip({"netcdf4": "netCDF4"}.get(writer, writer))
+    (p,) = tables.export(run, tmp_path, "netcdf", netcdf_engine=writer)
     assert p.read_bytes()[:8] == b"\x89HDF\r\n\x1a\n"          # netCDF4 is HDF5
     engines = ["h5netcdf"]
     try:
@@ -51,6 +55,11 @@ def test_netcdf_is_netcdf4_and_cf(run, tmp_path):
         assert ds.attrs["sample_liquid"] == "water"
         cf = pytest.importorskip("cf_xarray")
         assert cf and "time_force" in ds.cf.axes["T"] and "event_time" in ds.cf.coordinates["time"]
+
+
+def test_the_netcdf_writer_is_netcdf4_when_installed():
+    pytest.importorskip("netCDF4")
+    assert tables.netcdf_writer() == "netcdf4"
 
 
 def test_parquet_keeps_units_in_the_schema(run, tmp_path):

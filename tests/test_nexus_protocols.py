@@ -6,7 +6,6 @@ import re
 import h5py
 import numpy as np
 import pytest
-from conftest import PULL_OFF_FAST
 from shared_runs import scores_module, shared_run
 from short_runs import RUNS
 from test_nexus_files import nexus_check, pynx_check
@@ -16,10 +15,10 @@ from capillab import protocols
 pytestmark = pytest.mark.slow
 
 #: the shortest settings that give each analysis what it needs (tests/short_runs.py), the seeds
-#: table's own short runs where it has them (so seed 1's run is made once for both), two quick
-#: pull-off cycles
+#: table's own short runs where it has them (so seed 1's run is made once for both and for
+#: tests/test_budgets.py: its one-cycle pull-off writes every dataset and event kind a default
+#: run does)
 OVERRIDES = {**dict(RUNS), **{name: dict(v) for name, v in scores_module().LIGHT.items()},
-             "pull-off": {k: v for k, v in (s.split("=", 1) for s in PULL_OFF_FAST[1::2])} | {"cycles": "2"},
              # the default plot of afm-pull-off is the force against humidity: two humidities
              "afm-pull-off": {**dict(RUNS)["afm-pull-off"], "humidities": "30,60"}}
 
@@ -90,10 +89,12 @@ def test_every_protocol_exports_cf_netcdf_and_events_everywhere(run_files, name,
     kinds = [e.kind for e in run.events]
     assert kinds, name                                        # every run records its events
     (nc,) = tables.export(run, tmp_path, "netcdf")
-    for engine in ("netcdf4", "h5netcdf"):
-        with xr.open_dataset(nc, engine=engine) as ds:
-            assert list(ds["event_kind"].values) == kinds
+    # one read per engine: h5netcdf decodes the CF times as it opens the file, netCDF4's read
+    # keeps them raw for the units checks and decodes them after, in memory
+    with xr.open_dataset(nc, engine="h5netcdf") as ds:
+        assert list(ds["event_kind"].values) == kinds
     with xr.open_dataset(nc, engine="netcdf4", decode_times=False) as ds:
+        assert list(ds["event_kind"].values) == kinds
         assert ds.attrs["Conventions"] == "CF-1.8" and ds.attrs["uid"] == run.uid
         numeric = [n for n in [*ds.data_vars, *ds.coords] if ds[n].dtype.kind in "fiu"]
         bad = []
@@ -105,6 +106,8 @@ def test_every_protocol_exports_cf_netcdf_and_events_everywhere(run_files, name,
         assert numeric and bad == []
         assert {f"time_{s}" for s in run.streams} <= set(ds.cf.axes["T"])
         assert "event_time" in ds.cf.coordinates["time"]
+        decoded = xr.decode_cf(ds)
+        assert all(np.issubdtype(decoded[f"time_{s}"].dtype, np.datetime64) for s in run.streams), name
     for fmt, events in (("csv", "events.csv"), ("parquet", "events.parquet")):
         files = tables.export(run, tmp_path / fmt, fmt)
         (p,) = [p for p in files if p.name.endswith(events)]
