@@ -20,8 +20,10 @@ RUNS = [
     ("calibrate-camera", {"frames": 2}),
     ("stream", {"duration": 0.2}),
     ("calibrate-force-sensor", {"steps": 2}),
-    ("afm-pull-off", {"humidities": "50", "cycles": 1, "calibrate": False}),
     ("calibrate-lever", {"thermal_time": 0.2}),
     ("acoustic-wire", {"return_sweep": False, "step": 1.2e-3}),
     ("capillary-rise", {"max_duration": 0.3, "min_record": 0.2, "approach_speed": 5e-3, "reference_frames": 2}),
+    # a simulated day sampled coarsely (a weighing every 10 min, a frame every 20 min), the runs
+    # of tests/test_granular_evaporation.py: seed 1's is shared with the every-protocol checks
+    ("granular-evaporation", {"mass_interval": 600, "frame_interval": 1200}),
 ]

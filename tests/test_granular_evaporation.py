@@ -8,17 +8,18 @@ import math
 import h5py
 import numpy as np
 import pytest
+from shared_runs import shared_run
+from short_runs import RUNS
 
-from capillab.daq.session import RunRequest, run_session
 from capillab.simulators.granular_world import DryingSlope, draw_config, toroid
 
-COARSE = {"mass_interval": "600", "frame_interval": "1200"}
+COARSE = dict(RUNS)["granular-evaporation"]
 
 
 @pytest.fixture(scope="module", params=[1, 2, 3])
 def day(request, tmp_path_factory):
-    out = run_session(RunRequest("granular-evaporation", sim=True, seed=request.param, overrides=COARSE,
-                                 out_dir=str(tmp_path_factory.mktemp(f"granular{request.param}"))))
+    # shared (tests/shared_runs.py): seed 1's run is also the every-protocol file checks' one
+    out = shared_run(tmp_path_factory, "granular-evaporation", request.param, COARSE)
     assert out.status == "completed" and out.analysis_error is None, (out.reason, out.analysis_error)
     with h5py.File(out.run_file) as f:
         truth = json.loads(f.attrs["simulation_truth"])

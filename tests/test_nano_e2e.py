@@ -7,6 +7,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from shared_runs import shared_run
 
 from capillab.daq.session import RunRequest, run_session
 
@@ -27,7 +28,13 @@ def run(tmp_path, protocol, **overrides):
 
 @pytest.fixture(scope="module")
 def mfc_run(tmp_path_factory):
-    return run(tmp_path_factory.mktemp("afm"), "afm-pull-off")
+    # shared (tests/shared_runs.py): also the every-protocol file checks' afm-pull-off run
+    out = shared_run(tmp_path_factory, "afm-pull-off", None, {})
+    assert out.status == "completed", out.reason
+    assert out.analysis_error is None, out.analysis_error
+    with h5py.File(out.run_file, "r") as f:
+        truth = json.loads(f.attrs["simulation_truth"])
+    return out.analysis, truth
 
 
 def test_pull_off_against_humidity_matches_the_world(mfc_run):

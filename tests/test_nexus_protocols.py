@@ -19,19 +19,23 @@ pytestmark = pytest.mark.slow
 #: tests/test_budgets.py: its one-cycle pull-off writes every dataset and event kind a default
 #: run does)
 OVERRIDES = {**dict(RUNS), **{name: dict(v) for name, v in scores_module().LIGHT.items()},
-             # the default plot of afm-pull-off is the force against humidity: two humidities
-             "afm-pull-off": {**dict(RUNS)["afm-pull-off"], "humidities": "30,60"}}
+             # the default run of tests/test_nano_e2e.py: a shorter one without the lever's
+             # calibration lacks its records and events (force curve, thermal record), and the
+             # default plot (the force against humidity) needs two humidities or more
+             "afm-pull-off": {}}
+#: the bench seed of each run (1 unless said): the runs other tests make too
+SEEDS = {"afm-pull-off": None}
 
 
 class _Runs:
-    """Each protocol's seed-1 run (tests/shared_runs.py), made when a test first asks for it:
-    (run file, status, analysis error)."""
+    """Each protocol's run (tests/shared_runs.py), made when a test first asks for it: (run
+    file, status, analysis error)."""
 
     def __init__(self, tmp_path_factory):
         self.factory = tmp_path_factory
 
     def __getitem__(self, name: str):
-        run = shared_run(self.factory, name, 1, OVERRIDES.get(name, {}))
+        run = shared_run(self.factory, name, SEEDS.get(name, 1), OVERRIDES.get(name, {}))
         return run.run_file, run.status, run.analysis_error
 
 
