@@ -7,7 +7,11 @@ state (capillary-rise now decides "no contact" only on a frame exposed after the
 at the limit), and calibrate-force-sensor piled its loads up when it read blocks faster than real
 time (it now spaces them by the period). On the simulated clock load changes only the wall time;
 `benchmarks/load.py` runs the README's commands beside busy processes.
+
+Short, yet complete: `python benchmarks/short_runs.py` runs every protocol with its default
+settings and lists any dataset or event kind that the run of ``every_protocol()`` lacks.
 """
+from shared_runs import scores_module
 
 #: the shortest settings that still give each analysis what it needs
 RUNS = [
@@ -27,3 +31,18 @@ RUNS = [
     # of tests/test_granular_evaporation.py: seed 1's is shared with the every-protocol checks
     ("granular-evaporation", {"mass_interval": 600, "frame_interval": 1200}),
 ]
+
+
+def every_protocol() -> dict[str, tuple[int | None, dict]]:
+    """(bench seed, settings) of each protocol's run in the every-protocol file checks: the seeds
+    table's own short runs where it has them (benchmarks/scores.py LIGHT; seed 1's run is made
+    once for the table, the file checks and tests/test_budgets.py, and the one-cycle pull-off
+    writes every dataset and event kind a default run does), RUNS for the others; protocols in
+    neither run on their defaults."""
+    plan = {name: (1, dict(v)) for name, v in RUNS}
+    plan.update({name: (1, dict(v)) for name, v in scores_module().LIGHT.items()})
+    # the default run of tests/test_nano_e2e.py (default seed): a shorter one without the
+    # lever's calibration lacks its records and events (force curve, thermal record), and the
+    # default plot (the force against humidity) needs two humidities or more
+    plan["afm-pull-off"] = (None, {})
+    return plan

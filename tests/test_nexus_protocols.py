@@ -6,25 +6,17 @@ import re
 import h5py
 import numpy as np
 import pytest
-from shared_runs import scores_module, shared_run
-from short_runs import RUNS
+from shared_runs import shared_run
+from short_runs import every_protocol
 from test_nexus_files import nexus_check, pynx_check
 
 from capillab import protocols
 
 pytestmark = pytest.mark.slow
 
-#: the shortest settings that give each analysis what it needs (tests/short_runs.py), the seeds
-#: table's own short runs where it has them (so seed 1's run is made once for both and for
-#: tests/test_budgets.py: its one-cycle pull-off writes every dataset and event kind a default
-#: run does)
-OVERRIDES = {**dict(RUNS), **{name: dict(v) for name, v in scores_module().LIGHT.items()},
-             # the default run of tests/test_nano_e2e.py: a shorter one without the lever's
-             # calibration lacks its records and events (force curve, thermal record), and the
-             # default plot (the force against humidity) needs two humidities or more
-             "afm-pull-off": {}}
-#: the bench seed of each run (1 unless said): the runs other tests make too
-SEEDS = {"afm-pull-off": None}
+#: (seed, settings) of each protocol's run: the shortest that give each analysis what it needs
+#: and write every dataset and event kind, shared with other tests (tests/short_runs.py)
+PLAN = every_protocol()
 
 
 class _Runs:
@@ -35,7 +27,8 @@ class _Runs:
         self.factory = tmp_path_factory
 
     def __getitem__(self, name: str):
-        run = shared_run(self.factory, name, SEEDS.get(name, 1), OVERRIDES.get(name, {}))
+        seed, settings = PLAN.get(name, (1, {}))
+        run = shared_run(self.factory, name, seed, settings)
         return run.run_file, run.status, run.analysis_error
 
 
