@@ -8,7 +8,8 @@ run's file (HDF5 paths) and its event kinds that the short run's file lacks, and
 
 The file checks validate, export and draw the short runs' files only: a dataset or an event kind
 that only a longer run writes would go unchecked. Exit 1 when a run did not complete or a short
-run lacks anything.
+run lacks anything. The CPU figures are a guide only: the short run goes first and pays the
+process's first use of the protocol's modules and memos.
 """
 from __future__ import annotations
 

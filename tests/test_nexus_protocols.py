@@ -1,6 +1,7 @@
 """Every protocol's run file, made on its simulated bench, passes nexusformat's validator with
 no error, pynxtools' validation runs to the end and finds it valid against the NeXus base
 classes (no error, no warning), and silx finds its default plot."""
+import functools
 import re
 
 import h5py
@@ -30,6 +31,14 @@ class _Runs:
         seed, settings = PLAN.get(name, (1, {}))
         run = shared_run(self.factory, name, seed, settings)
         return run.run_file, run.status, run.analysis_error
+
+
+@functools.cache
+def _read(path: str):
+    """The run in ``path``, read once for the export and the figure checks (they only read it)."""
+    from capillab.analysis.runfile import read_run
+
+    return read_run(path)
 
 
 @pytest.fixture
@@ -78,11 +87,10 @@ def test_every_protocol_exports_cf_netcdf_and_events_everywhere(run_files, name,
     import xarray as xr
 
     from capillab.analysis import tables
-    from capillab.analysis.runfile import read_run
 
     cf_units = pytest.importorskip("cf_units")
     pytest.importorskip("cf_xarray")
-    run = read_run(run_files[name][0])
+    run = _read(run_files[name][0])
     kinds = [e.kind for e in run.events]
     assert kinds, name                                        # every run records its events
     (nc,) = tables.export(run, tmp_path, "netcdf")
@@ -147,9 +155,8 @@ def test_every_protocol_report_headline_has_the_model_curve_and_error_bars(run_f
     from matplotlib.ticker import MaxNLocator
 
     from capillab.analysis.figures import figures_for
-    from capillab.analysis.runfile import read_run
 
-    run = read_run(run_files[name][0])
+    run = _read(run_files[name][0])
     views = protocols.load(name).VIEWS
     figs = figures_for(run, run.results, views.nexus_plot, views.figures, views.model_curve,
                        views.headline)
