@@ -1,39 +1,44 @@
 """Every protocol's run file, made on its simulated bench, passes nexusformat's validator with
 no error, pynxtools' validation runs to the end and finds it valid against the NeXus base
 classes (no error, no warning), and silx finds its default plot."""
+import functools
 import re
 
 import h5py
 import numpy as np
 import pytest
-from conftest import PULL_OFF_FAST
-from shared_runs import scores_module, shared_run
-from short_runs import RUNS
+from shared_runs import shared_run
+from short_runs import every_protocol
 from test_nexus_files import nexus_check, pynx_check
 
 from capillab import protocols
 
 pytestmark = pytest.mark.slow
 
-#: the shortest settings that give each analysis what it needs (tests/short_runs.py), the seeds
-#: table's own short runs where it has them (so seed 1's run is made once for both), two quick
-#: pull-off cycles
-OVERRIDES = {**dict(RUNS), **{name: dict(v) for name, v in scores_module().LIGHT.items()},
-             "pull-off": {k: v for k, v in (s.split("=", 1) for s in PULL_OFF_FAST[1::2])} | {"cycles": "2"},
-             # the default plot of afm-pull-off is the force against humidity: two humidities
-             "afm-pull-off": {**dict(RUNS)["afm-pull-off"], "humidities": "30,60"}}
+#: (seed, settings) of each protocol's run: the shortest that give each analysis what it needs
+#: and write every dataset and event kind, shared with other tests (tests/short_runs.py)
+PLAN = every_protocol()
 
 
 class _Runs:
-    """Each protocol's seed-1 run (tests/shared_runs.py), made when a test first asks for it:
-    (run file, status, analysis error)."""
+    """Each protocol's run (tests/shared_runs.py), made when a test first asks for it: (run
+    file, status, analysis error)."""
 
     def __init__(self, tmp_path_factory):
         self.factory = tmp_path_factory
 
     def __getitem__(self, name: str):
-        run = shared_run(self.factory, name, 1, OVERRIDES.get(name, {}))
+        seed, settings = PLAN.get(name, (1, {}))
+        run = shared_run(self.factory, name, seed, settings)
         return run.run_file, run.status, run.analysis_error
+
+
+@functools.cache
+def _read(path: str):
+    """The run in ``path``, read once for the export and the figure checks (they only read it)."""
+    from capillab.analysis.runfile import read_run
+
+    return read_run(path)
 
 
 @pytest.fixture
@@ -82,18 +87,19 @@ def test_every_protocol_exports_cf_netcdf_and_events_everywhere(run_files, name,
     import xarray as xr
 
     from capillab.analysis import tables
-    from capillab.analysis.runfile import read_run
 
     cf_units = pytest.importorskip("cf_units")
     pytest.importorskip("cf_xarray")
-    run = read_run(run_files[name][0])
+    run = _read(run_files[name][0])
     kinds = [e.kind for e in run.events]
     assert kinds, name                                        # every run records its events
     (nc,) = tables.export(run, tmp_path, "netcdf")
-    for engine in ("netcdf4", "h5netcdf"):
-        with xr.open_dataset(nc, engine=engine) as ds:
-            assert list(ds["event_kind"].values) == kinds
+    # one read per engine: h5netcdf decodes the CF times as it opens the file, netCDF4's read
+    # keeps them raw for the units checks and decodes them after, in memory
+    with xr.open_dataset(nc, engine="h5netcdf") as ds:
+        assert list(ds["event_kind"].values) == kinds
     with xr.open_dataset(nc, engine="netcdf4", decode_times=False) as ds:
+        assert list(ds["event_kind"].values) == kinds
         assert ds.attrs["Conventions"] == "CF-1.8" and ds.attrs["uid"] == run.uid
         numeric = [n for n in [*ds.data_vars, *ds.coords] if ds[n].dtype.kind in "fiu"]
         bad = []
@@ -105,6 +111,8 @@ def test_every_protocol_exports_cf_netcdf_and_events_everywhere(run_files, name,
         assert numeric and bad == []
         assert {f"time_{s}" for s in run.streams} <= set(ds.cf.axes["T"])
         assert "event_time" in ds.cf.coordinates["time"]
+        decoded = xr.decode_cf(ds)
+        assert all(np.issubdtype(decoded[f"time_{s}"].dtype, np.datetime64) for s in run.streams), name
     for fmt, events in (("csv", "events.csv"), ("parquet", "events.parquet")):
         files = tables.export(run, tmp_path / fmt, fmt)
         (p,) = [p for p in files if p.name.endswith(events)]
@@ -147,9 +155,8 @@ def test_every_protocol_report_headline_has_the_model_curve_and_error_bars(run_f
     from matplotlib.ticker import MaxNLocator
 
     from capillab.analysis.figures import figures_for
-    from capillab.analysis.runfile import read_run
 
-    run = read_run(run_files[name][0])
+    run = _read(run_files[name][0])
     views = protocols.load(name).VIEWS
     figs = figures_for(run, run.results, views.nexus_plot, views.figures, views.model_curve,
                        views.headline)
