@@ -83,18 +83,22 @@ def _top_state(r_b: float, theta_b: float, P: float, h: float):
     sin, cos = math.sin, math.cos
 
     def rhs(s, y):
-        return (cos(y[2]), sin(y[2]), P - sin(y[2]) / y[0])
+        psi = y[2]
+        sin_psi = sin(psi)
+        return (cos(psi), sin_psi, P - sin_psi / y[0])
 
-    steps = [(0.0, (r_b, 0.0, psi0))]
+    steps = [(0.0, (r_b, 0.0, psi0))]        # the last two accepted steps are all Newton needs
     end = {"kind": None}
+    r_pinch, z_back = 1e-3 * r_b, -1e-6 * h
 
     def solout(s, y):
         if s == steps[-1][0]:
             return 0
-        steps.append((s, tuple(y)))
-        if y[1] - h >= 0:
+        r, z, psi = y.tolist()
+        steps[:] = steps[-1], (s, (r, z, psi))
+        if z - h >= 0:
             end["kind"] = "top"
-        elif y[0] < 1e-3 * r_b or y[1] < -1e-6 * h or math.pi - abs(y[2] - psi0) < 0:
+        elif r < r_pinch or z < z_back or math.pi - abs(psi - psi0) < 0:
             end["kind"] = "other"
         return -1 if end["kind"] else 0
 
@@ -118,14 +122,35 @@ def _top_state(r_b: float, theta_b: float, P: float, h: float):
     return y_new
 
 
+_PROFILES: dict = {}
+
+
 def bridge_profile(scene: Scene):
     """Exact zero-gravity Young-Laplace bridge between two parallel faces: bottom contact
     radius ``scene.radius``, angles ``theta_bottom`` and ``theta_top`` (the pressure found by
-    bisection). Returns (z, r) from the bottom face to the top face and the truth."""
+    bisection). Returns (z, r) from the bottom face to the top face and the truth.
+
+    The bridge depends on those four numbers alone, not on the view (frame size, tilt, blur,
+    lighting, noise, seed), and its pressure search shoots a few hundred meridians: a bridge
+    rendered again, in another view or with other noise, is taken from the last ones solved.
+    Its arrays are read-only (shared between the callers) and its truth is a fresh dict."""
+    key = (float(scene.radius), float(scene.gap), float(scene.theta_bottom), float(scene.theta_top))
+    if key not in _PROFILES:
+        z, r, truth = _solve_bridge(scene.radius, scene.gap, scene.theta_bottom, scene.theta_top)
+        z.flags.writeable = r.flags.writeable = False
+        if len(_PROFILES) >= 32:
+            _PROFILES.clear()
+        _PROFILES[key] = (z, r, truth)
+    z, r, truth = _PROFILES[key]
+    return z, r, dict(truth)
+
+
+def _solve_bridge(r_b, h, theta_bottom, theta_top):
+    """:func:`bridge_profile`'s solve: the pressures that meet both angles, the least extreme
+    shape among them, and its meridian densely sampled."""
     from scipy.optimize import brentq
 
-    r_b, h = scene.radius, scene.gap
-    tb, tt = math.radians(scene.theta_bottom), math.radians(scene.theta_top)
+    tb, tt = math.radians(theta_bottom), math.radians(theta_top)
 
     def top_angle(P):
         y = _top_state(r_b, tb, P, h)
@@ -140,18 +165,18 @@ def bridge_profile(scene: Scene):
         sol = _climb(r_b, tb, P, h)
         if sol is not None:
             r_all = sol.y[0]
-            roots.append((max(r_all.max(), sol.y_events[0][0][0]) / r_all.min(), P))
+            roots.append((max(r_all.max(), sol.y_events[0][0][0]) / r_all.min(), P, sol))
     if not roots:
-        raise ValueError(f"no bridge with angles {scene.theta_bottom}/{scene.theta_top} deg, bottom radius "
+        raise ValueError(f"no bridge with angles {theta_bottom}/{theta_top} deg, bottom radius "
                          f"{r_b} px and gap {h} px")
-    P = min(roots)[1]           # the least extreme of the shapes that meet both angles
-    end = _climb(r_b, tb, P, h)
+    # the least extreme of the shapes that meet both angles
+    _, P, end = min(roots, key=lambda root: root[:2])
     s_end = end.t_events[0][0]
     ye = end.y_events[0][0]
     dense = _climb(r_b, tb, P, h, t_eval=np.linspace(0.0, s_end, 4000))
     z, r = dense.y[1], dense.y[0]
     truth = {"gap": h, "volume": float(ye[3]), "theta_top": math.degrees(ye[2]),
-             "theta_bottom": scene.theta_bottom, "r_top": float(ye[0]), "r_bottom": r_b, "pressure": P}
+             "theta_bottom": theta_bottom, "r_top": float(ye[0]), "r_bottom": r_b, "pressure": P}
     order = np.argsort(z)
     return z[order], r[order], truth
 
