@@ -39,7 +39,8 @@ Where a real child stays (the process is what those tests test): kill -9 and cra
 tests/test_runfile_damaged.py and tests/test_recorder.py), signals on the wall clock (Ctrl-C in
 tests/test_pulloff_e2e.py, SIGUSR1 pause/resume in tests/test_engine.py), the Quick start
 (tests/test_readme_quick_start.py), the real command line's output (tests/test_cli_output.py),
-the served benches (``sim serve``, ptys and sockets), the GUI's (tests/test_gui_*.py), dask's
+the served benches (``sim serve``, ptys and sockets), the GUI's (tests/test_gui_*.py; the refusals
+before any window run in-process, the window replaced by a failure), dask's
 worker processes of ``analyze --jobs 2`` (tests/test_analyst.py), the busy processes of
 tests/test_clock.py, the imports of a fresh interpreter (tests/test_catalog.py,
 tests/test_catalog_units.py). Whole runs through the entry point's own process are the

@@ -7,9 +7,6 @@ import os
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 os.environ.setdefault("QT_LOGGING_RULES", "qt.qpa.*=false")
 
-import subprocess  # noqa: E402
-import sys  # noqa: E402
-
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
@@ -71,17 +68,24 @@ def test_invalid_value_shows_inline_and_start_stays_disabled(qtbot, tmp_path):
         win.form.load(bad)
 
 
-def test_gui_refuses_bad_settings_before_any_window():
-    env = dict(os.environ, QT_QPA_PLATFORM="offscreen")
-    r = subprocess.run([sys.executable, "-m", "capillab.daq.cli", "gui", "--sim", "--set", "cycles=two",
-                        "--autostart", "--quit-when-done"], capture_output=True, text=True, env=env,
-                       timeout=60)
+def test_gui_refuses_bad_settings_before_any_window(monkeypatch):
+    """In this process (tests/clirun.py), with the window (and the Qt application it makes)
+    replaced by a failure: a command that reached the window exits 1 naming it, not 2 with
+    the refusal, and never waits on a window that no one closes."""
+    from clirun import run_cli
+
+    from capillab.daq import gui_cli
+
+    def no_window(**kwargs):
+        raise AssertionError(f"a window was opened: {sorted(kwargs)}")
+
+    monkeypatch.setattr(gui_cli, "_run_window", no_window)
+    env = {"QT_QPA_PLATFORM": "offscreen"}
+    r = run_cli("gui", "--sim", "--set", "cycles=two", "--autostart", "--quit-when-done", env=env)
     assert r.returncode == 2 and "cycles" in r.stderr
-    r = subprocess.run([sys.executable, "-m", "capillab.daq.cli", "watch", "/nonexistent.h5"],
-                       capture_output=True, text=True, env=env, timeout=60)
+    r = run_cli("watch", "/nonexistent.h5", env=env)
     assert r.returncode == 2 and "no such file" in r.stderr
-    r = subprocess.run([sys.executable, "-m", "capillab.daq.cli", "gui", "--sim", "--quit-when-done"],
-                       capture_output=True, text=True, env=env, timeout=60)
+    r = run_cli("gui", "--sim", "--quit-when-done", env=env)
     assert r.returncode == 2 and "--quit-when-done: goes with --autostart" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
 
