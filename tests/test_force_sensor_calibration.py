@@ -10,6 +10,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from shared_runs import shared_run
 
 from capillab.analysis import harmonic, sensor_dynamics
 from capillab.drivers.analog_sensors import SPEC_FTS270
@@ -114,11 +115,10 @@ def test_the_analysis_says_which_dynamics_it_divides_out(tmp_path):
         harmonic.force_sensor_dynamics(_Run(nominal), str(path))
 
 
-def _calibrate(seed, tmp_path):
-    from capillab.daq.session import RunRequest, run_session
-
-    out = run_session(RunRequest("calibrate-force-sensor", sim=True, seed=seed, out_dir=str(tmp_path),
-                                 overrides={"steps": 4}))
+def _calibrate(seed, tmp_path_factory):
+    """The calibration run of ``seed`` (4 steps), made once per session and shared by the tests
+    that ask for it (tests/shared_runs.py; they only read its files)."""
+    out = shared_run(tmp_path_factory, "calibrate-force-sensor", seed, {"steps": 4})
     assert out.status == "completed" and out.analysis_error is None, out.reason
     with h5py.File(out.run_file, "r") as f:
         truth = json.loads(f.attrs["simulation_truth"])
@@ -127,10 +127,10 @@ def _calibrate(seed, tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [1, 2, 3, 4, 5])
-def test_calibration_recovers_each_seeds_sensor(seed, tmp_path):
+def test_calibration_recovers_each_seeds_sensor(seed, tmp_path_factory):
     """Agreement measured between the world's drawn sensor and the calibration: within 3 of its
     stated standard deviations (measured: 0.1-1.8 sd with 8 steps, 16 edges)."""
-    a, parts = _calibrate(seed, tmp_path)
+    a, parts = _calibrate(seed, tmp_path_factory)
     true_f, true_z = parts["ft_resonance"]["true"], parts["ft_damping_ratio"]["true"]
     assert abs(a["resonance"] - true_f) <= 3 * a["resonance_std"]
     # the static loads' sensitivity (class-E2 masses): measured 0.01-0.6 sd, sd 0.03 %
@@ -146,7 +146,7 @@ def test_calibration_recovers_each_seeds_sensor(seed, tmp_path):
 
 
 @pytest.mark.slow
-def test_harmonic_with_the_calibration_recovers_the_mass_better(tmp_path):
+def test_harmonic_with_the_calibration_recovers_the_mass_better(tmp_path, tmp_path_factory):
     """One seed (5: true damping ratio 0.073 against the nominal 0.05, true sensitivity +3.2 % off
     the certificate's 2.5 mV/uN), a short sweep, analysed twice: with the driver's nominal
     dynamics and certificate sensitivity, and with the calibration file (dynamics and the static
@@ -156,7 +156,7 @@ def test_harmonic_with_the_calibration_recovers_the_mass_better(tmp_path):
     from capillab.analysis.runfile import read_run
     from capillab.daq.session import RunRequest, run_session
 
-    cal, _ = _calibrate(5, tmp_path)
+    cal, _ = _calibrate(5, tmp_path_factory)      # the seed-5 calibration of the test above
     out = run_session(RunRequest("harmonic", sim=True, seed=5, out_dir=str(tmp_path),
                                  overrides={"frequencies": "20:1000:5", "min_duration": 0.1}))
     assert out.status == "completed" and out.analysis_error is None, out.reason
