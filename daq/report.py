@@ -204,9 +204,10 @@ def _write_html(target: Path, stem: str, heading: str, figs: dict, tables, resul
     for name, fig in figs.items():
         buf = io.BytesIO()
         fig.savefig(buf, format="png")
-        fig.savefig(target.parent / f"{stem}.{name}.png")
+        png = buf.getvalue()            # drawn once: the embedded image and the file beside it
+        (target.parent / f"{stem}.{name}.png").write_bytes(png)
         fig.savefig(target.parent / f"{stem}.{name}.svg")
-        data = base64.b64encode(buf.getvalue()).decode()
+        data = base64.b64encode(png).decode()
         parts.append(f"<figure><img alt='{name}' src='data:image/png;base64,{data}'>"
                      f"<figcaption>{html.escape(name)}</figcaption></figure>")
     for title in ("Settings", "Sample", "Instruments", "Events"):
