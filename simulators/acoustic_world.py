@@ -44,6 +44,7 @@ ASSUMPTIONS
 """  # noqa: E501
 from __future__ import annotations
 
+import functools
 import math
 import threading
 import zlib
@@ -131,6 +132,24 @@ def radiation_force(a, k, kz, zeta, P0, rho, c, n_theta=160):
     return -2 * math.pi * a * a * (stress * mu[None, :]) @ w
 
 
+# The radiation force tables depend on a handful of numbers (the seed's parts and the
+# configuration), not on the run, and each sums some twenty partial waves over 160 polar
+# angles at every point: a bench built again with the same seed (every run of a session, a
+# served bench's restarts) takes them from the last ones made.
+@functools.lru_cache(maxsize=16)
+def _peak_unit_force(a, k, kz, rho, c) -> float:
+    """The largest |force| over half a standing wave at P0 = 1 Pa (the drive's scale)."""
+    return float(np.max(np.abs(radiation_force(a, k, kz, np.linspace(0, math.pi / kz, 9), 1.0, rho, c))))
+
+
+@functools.lru_cache(maxsize=16)
+def _unit_force_table(a, k, kz, L_r, rho, c) -> np.ndarray:
+    """The force at P0 = 1 Pa on the grid z = linspace(0, L_r, 1201) (read-only: shared)."""
+    table = radiation_force(a, k, kz, L_r - np.linspace(0.0, L_r, 1201), 1.0, rho, c)
+    table.flags.writeable = False
+    return table
+
+
 class WireLaw:
     """Horizontal force of the heavy wire on the sphere for a base offset (base - sphere)."""
 
@@ -187,12 +206,11 @@ class AcousticWorld:
         # drive level: nominal parts give the seed's force amplitude
         nominal_k = 2 * math.pi * cfg.frequency / c
         nominal_kz = cfg.mode * math.pi / cfg.reflector_distance
-        unit = float(np.max(np.abs(radiation_force(cfg.sphere_radius, nominal_k, nominal_kz,
-                                                   np.linspace(0, math.pi / nominal_kz, 9), 1.0, rho, c))))
+        unit = _peak_unit_force(cfg.sphere_radius, nominal_k, nominal_kz, rho, c)
         self.P0 = math.sqrt(cfg.force_amplitude / unit)
         self.pa_per_volt = self.P0 / (cfg.amplifier_gain * cfg.nominal_drive_vpp)
         self.z_grid = np.linspace(0.0, self.L_r, 1201)
-        self.f_unit = radiation_force(a, self.k, self.kz, self.L_r - self.z_grid, 1.0, rho, c)
+        self.f_unit = _unit_force_table(a, self.k, self.kz, self.L_r, rho, c)
         self.f_grid = self.f_unit * self.P0 ** 2
         self._dz = float(self.z_grid[1] - self.z_grid[0])
         self._f_list = self.f_unit.tolist()          # looked up at every step of the sphere
