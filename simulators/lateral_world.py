@@ -46,6 +46,45 @@ class LateralWorldConfig:
     seed: int = 31
 
 
+_PROPAGATORS: dict = {}
+
+
+def _propagators(A: np.ndarray, dt: float, ix: int, K: int):
+    """(E, Phi, E^k for k = 1..K, the impulse responses E^k Phi[:, ix + 1], the input-to-x
+    matrix T, eigenvalues of A) of the system x' = A x + u: the exact zero-order-hold
+    propagator, expm([[A, I], [0, 0]] dt) = [[E, Phi], [0, I]], and the block propagation built
+    on it. They depend on A and dt alone and the matrix exponential is the world's dearest
+    part to build: a world of the same parts (every run of a seed) takes them from the last
+    ones made (read-only, shared)."""
+    key = (A.shape, A.tobytes(), float(dt), ix, K)
+    if key not in _PROPAGATORS:
+        size = A.shape[0]
+        big = np.zeros((2 * size, 2 * size))
+        big[:size, :size] = A * dt
+        big[:size, size:] = np.eye(size) * dt
+        full = expm(big)
+        E, Phi = full[:size, :size], full[:size, size:]
+        Ek = np.empty((K, size, size))
+        G = np.empty((K, size))
+        P, g = np.eye(size), Phi[:, ix + 1]
+        for k in range(K):
+            G[k] = g
+            P = E @ P
+            Ek[k] = P
+            g = E @ g
+        gx = G[:, ix]
+        idx = np.arange(K)
+        lag = idx[:, None] - idx[None, :]
+        T = np.where(lag >= 0, gx[np.clip(lag, 0, K - 1)], 0.0)   # x_n = sum_j T[n-1, j] u_j
+        lam = np.linalg.eigvals(A)
+        for a in (E, Phi, Ek, G, T, lam):
+            a.flags.writeable = False
+        if len(_PROPAGATORS) >= 8:
+            _PROPAGATORS.clear()
+        _PROPAGATORS[key] = (E, Phi, Ek, G, T, lam)
+    return _PROPAGATORS[key]
+
+
 class LateralWorld:
     def __init__(self, cfg: LateralWorldConfig | None = None, clock=_clock.now):
         self.cfg = cfg = cfg or LateralWorldConfig()
@@ -88,27 +127,7 @@ class LateralWorld:
         if n > 2:
             A[iv, n - 3] -= shear
         self.A = A
-        # exact zero-order-hold propagator: expm([[A, I], [0, 0]] dt) = [[E, Phi], [0, I]]
-        big = np.zeros((2 * size, 2 * size))
-        big[:size, :size] = A * cfg.dt
-        big[:size, size:] = np.eye(size) * cfg.dt
-        full = expm(big)
-        self.E, self.Phi = full[:size, :size], full[:size, size:]
-        # block propagation: powers E^k (k = 1..K) and the impulse response E^k Phi[:, iv]
-        K = self.BLOCK
-        self._Ek = np.empty((K, size, size))
-        self._G = np.empty((K, size))
-        P, g = np.eye(size), self.Phi[:, ix + 1]
-        for k in range(K):
-            self._G[k] = g
-            P = self.E @ P
-            self._Ek[k] = P
-            g = self.E @ g
-        gx = self._G[:, ix]
-        idx = np.arange(K)
-        lag = idx[:, None] - idx[None, :]
-        self._T = np.where(lag >= 0, gx[np.clip(lag, 0, K - 1)], 0.0)   # x_n = sum_j T[n-1, j] u_j
-        lam = np.linalg.eigvals(A)
+        self.E, self.Phi, self._Ek, self._G, self._T, lam = _propagators(A, cfg.dt, ix, self.BLOCK)
         slow = lam[np.argmax(lam.real)]
         self.X = np.zeros(size)
         self.ix, self.iv = ix, iv
