@@ -57,7 +57,8 @@ def _propagators(A: np.ndarray, dt: float, ix: int, K: int):
     part to build: a world of the same parts (every run of a seed) takes them from the last
     ones made (read-only, shared)."""
     key = (A.shape, A.tobytes(), float(dt), ix, K)
-    if key not in _PROPAGATORS:
+    entry = _PROPAGATORS.get(key)       # one lookup: a world built in another thread may clear it
+    if entry is None:
         size = A.shape[0]
         big = np.zeros((2 * size, 2 * size))
         big[:size, :size] = A * dt
@@ -79,10 +80,11 @@ def _propagators(A: np.ndarray, dt: float, ix: int, K: int):
         lam = np.linalg.eigvals(A)
         for a in (E, Phi, Ek, G, T, lam):
             a.flags.writeable = False
+        entry = (E, Phi, Ek, G, T, lam)
         if len(_PROPAGATORS) >= 8:
             _PROPAGATORS.clear()
-        _PROPAGATORS[key] = (E, Phi, Ek, G, T, lam)
-    return _PROPAGATORS[key]
+        _PROPAGATORS[key] = entry
+    return entry
 
 
 class LateralWorld:

@@ -135,13 +135,15 @@ def bridge_profile(scene: Scene):
     rendered again, in another view or with other noise, is taken from the last ones solved.
     Its arrays are read-only (shared between the callers) and its truth is a fresh dict."""
     key = (float(scene.radius), float(scene.gap), float(scene.theta_bottom), float(scene.theta_top))
-    if key not in _PROFILES:
+    entry = _PROFILES.get(key)          # one lookup: another camera's thread may clear the dict
+    if entry is None:
         z, r, truth = _solve_bridge(scene.radius, scene.gap, scene.theta_bottom, scene.theta_top)
         z.flags.writeable = r.flags.writeable = False
+        entry = (z, r, truth)
         if len(_PROFILES) >= 32:
             _PROFILES.clear()
-        _PROFILES[key] = (z, r, truth)
-    z, r, truth = _PROFILES[key]
+        _PROFILES[key] = entry
+    z, r, truth = entry
     return z, r, dict(truth)
 
 
