@@ -25,7 +25,6 @@ liquid (the solids are wider than the bridge).
 """
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
@@ -35,7 +34,6 @@ from .budget import combine, component, pixel_size_scale, relative, sample_input
 from .errors import ModelError
 from .events import EventKind
 from .liquids import liquid as find_liquid
-from .model_cache import disk_memo
 
 REFERENCE_NOTE = ("recorded, not used: the top solid moves with the gap, so the frames' faces are "
                   "found in each frame's own columns outside the liquid")
@@ -118,19 +116,9 @@ def cycle_liquid(rows: list[dict]) -> dict:
     return out
 
 
-#: the modules whose source makes model_force's value (analysis/model_cache.py keys on them)
-_FORCE_CODE = ("capillab.analysis.pulloff_frames", "capillab.analysis.nonpinned")
-
-
-@functools.lru_cache(maxsize=256)
-@disk_memo("pull-off", _FORCE_CODE)
 def model_force(radius: float, volume: float, gamma: float, theta_top_deg: float,
                 theta_bottom_deg: float) -> float:
-    """The non-pinned sphere/plane meniscus's pull at solid contact (N, positive attractive).
-    A function of these five numbers alone, solved some twelve times per analysis (each
-    cycle's value and its budget's forward differences) and again at every reanalysis with
-    the same inputs: memoised in this process and on disk, like the sample's model
-    (analysis/pulloff.py)."""
+    """The non-pinned sphere/plane meniscus's pull at solid contact (N, positive attractive)."""
     sol = nonpinned.solve_meniscus(nonpinned.Sphere(radius), 0.0, volume, gamma,
                                    math.radians(theta_top_deg), math.radians(theta_bottom_deg))
     return -sol.force
@@ -160,23 +148,23 @@ def model_budget(inputs: dict) -> tuple[float, float, list[dict]]:
 
     keys = ("radius", "volume", "gamma", "top", "bottom")
     x = {k: inputs[k][0] for k in keys}
-    f0 = model_force(*_args(x))
+    f0 = model_force(**_args(x))
     comps = []
     for k in keys:
         value, std, source = inputs[k]
         if not (math.isfinite(std) and std > 0):
             continue
         h = max(std, 0.05 if k in ("top", "bottom") else 1e-3 * abs(value))
-        sens = (model_force(*_args({**x, k: value + h})) - f0) / h
+        sens = (model_force(**_args({**x, k: value + h})) - f0) / h
         comps.append(component(_MODEL_INPUTS[k], "A" if source == "camera frames" else "B", value, std, sens,
                                source))
     std, budget = combine(comps)
     return f0, std, budget
 
 
-def _args(x: dict) -> tuple[float, ...]:
-    """model_force's arguments, in its order, as plain floats (the memo keys on their repr)."""
-    return tuple(float(x[k]) for k in ("radius", "volume", "gamma", "top", "bottom"))
+def _args(x: dict) -> dict:
+    return {"radius": x["radius"], "volume": x["volume"], "gamma": x["gamma"], "theta_top_deg": x["top"],
+            "theta_bottom_deg": x["bottom"]}
 
 
 def per_cycle(run, cycles: list[int], sample: dict) -> dict:

@@ -155,27 +155,24 @@ def force_sensor_channel(world_force, sensitivity: float, zero: float, rate_hint
 
     exponent = math.log(noise_1khz / noise_30hz) / math.log(1000.0 / 30.0)
     state = {"rate": None, "zi": None, "b": None, "a": None, "t_last": None}
-    designs: dict[float, tuple] = {}     # by rate: an acquisition restarts often at the same one
 
     def design(rate):
         # first-order hold: exact for a force linear between samples, with the analog poles
         # mapped exactly (z = e^{pT}): no frequency warping and no delay, at any rate
-        if rate not in designs:
-            w0 = 2 * math.pi * resonance
-            num, den, _ = cont2discrete(([w0 * w0], [1.0, 2 * damping_ratio * w0, w0 * w0]), 1.0 / rate,
-                                        method="foh")
-            b, a = np.atleast_1d(np.squeeze(num)) / den[0], np.asarray(den) / den[0]
-            designs[rate] = (b, a, lfilter_zi(b, a))     # the steady state of a unit input
-        return designs[rate]
+        w0 = 2 * math.pi * resonance
+        num, den, _ = cont2discrete(([w0 * w0], [1.0, 2 * damping_ratio * w0, w0 * w0]), 1.0 / rate,
+                                    method="foh")
+        b = np.atleast_1d(np.squeeze(num))
+        return b / den[0], np.asarray(den) / den[0]
 
     def channel(t):
         rate = rate_hint()
         force = world_force(t)
         restart = state["t_last"] is None or len(t) == 0 or abs(t[0] - state["t_last"] - 1.0 / rate) > 0.5 / rate
         if rate != state["rate"] or restart:
-            state["b"], state["a"], zi = design(rate)
+            state["b"], state["a"] = design(rate)
             state["rate"] = rate
-            state["zi"] = zi * (force[0] if len(force) else 0.0)
+            state["zi"] = lfilter_zi(state["b"], state["a"]) * (force[0] if len(force) else 0.0)
         seen, state["zi"] = lfilter(state["b"], state["a"], force, zi=state["zi"])
         if len(t):
             state["t_last"] = t[-1]

@@ -325,7 +325,6 @@ def pinned_stiffness(pad_radius: float, gap: float, volume: float, surface_tensi
 
 
 # --------------------------------------------------------------------------- squeeze film
-@lru_cache(maxsize=32)     # a pure function of five numbers: every harmonic bench of a seed asks again
 def squeeze_film(pad_radius: float, gap: float, viscosity: float, density: float,
                  nodes: int = 400) -> tuple[float, float]:
     """Damping b and added mass m of the liquid squeezed between two discs, computed on a radial

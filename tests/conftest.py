@@ -8,13 +8,6 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-# One OpenBLAS thread per process, set before numpy loads it (here, in the xdist workers, which
-# import this file first, and in the CLI children, which inherit it): the suite's parallelism is
-# its worker processes, one per core, and OpenBLAS's own threads beside them spin for cores the
-# other workers hold. On the 2-core machine a 400 x 400 solve (the squeeze film's) took 30 ms of
-# CPU with OpenBLAS's default threads and 3 ms with one. A value set by the user is kept.
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
 # cf_units sets LC_NUMERIC to "C" while it loads UDUNITS-2 and then restores what
 # locale.getlocale() reports; once Qt has set the locale from LANG=C.UTF-8, Python 3.11 reports
 # that as en_US.UTF-8, which a minimal machine lacks, and the import fails. Loaded first, before
