@@ -217,9 +217,10 @@ def _write_html(target: Path, stem: str, heading: str, figs: dict, tables, resul
         bbox = _tight_bbox(fig)
         buf = io.BytesIO()
         fig.savefig(buf, format="png", bbox_inches=bbox)
-        (target.parent / f"{stem}.{name}.png").write_bytes(buf.getvalue())
+        png = buf.getvalue()
+        (target.parent / f"{stem}.{name}.png").write_bytes(png)
         fig.savefig(target.parent / f"{stem}.{name}.svg", bbox_inches=bbox)
-        data = base64.b64encode(buf.getvalue()).decode()
+        data = base64.b64encode(png).decode()
         parts.append(f"<figure><img alt='{name}' src='data:image/png;base64,{data}'>"
                      f"<figcaption>{html.escape(name)}</figcaption></figure>")
     for title in ("Settings", "Sample", "Instruments", "Events"):
