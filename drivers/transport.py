@@ -309,7 +309,10 @@ class SerialTransport(_Buffered):
     def close(self) -> None:
         from serial.urlhandler import protocol_socket
 
-        sock = self._port._socket if isinstance(self._port, protocol_socket.Serial) else None
+        # pyserial keeps a socket:// port's socket in a private attribute; read it by name so
+        # that another pyserial (or port class) without it falls back to its own close
+        port = self._port
+        sock = getattr(port, "_socket", None) if isinstance(port, protocol_socket.Serial) else None
         if isinstance(sock, socket.socket):
             # pyserial's socket:// close (protocol_socket.Serial.close, pyserial 3.5) sleeps
             # 0.3 s "in case of quick reconnects"; the reconnects here keep their own waits, and
@@ -318,8 +321,7 @@ class SerialTransport(_Buffered):
                 sock.shutdown(socket.SHUT_RDWR)
             with contextlib.suppress(OSError):
                 sock.close()
-            self._port._socket = None
-            self._port.is_open = False
+            port.is_open = False        # pyserial's own close, and every read, check this first
             return
         self._port.close()
 
