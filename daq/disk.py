@@ -111,6 +111,9 @@ def check_out(out_dir: str | Path, estimate: int, margin: float = MARGIN) -> Non
         raise ConfigError(f"--out {out}: not writable ({exc.strerror or exc})") from None
     free = shutil.disk_usage(base).free
     need = int(margin * estimate) + HEADROOM
+    if free < need and not estimate:     # checked before the plan (and its size) is known
+        raise ConfigError(f"--out {out}: {free / 1e6:.3g} MB free, less than the {need / 1e6:.3g} MB "
+                          "any run file needs to open and close")
     if free < need:
         raise ConfigError(f"--out {out}: {free / 1e6:.3g} MB free, the run needs about "
                           f"{estimate / 1e6:.3g} MB (x{margin:g} margin + {HEADROOM >> 20} MB to close: "

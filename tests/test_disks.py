@@ -53,6 +53,16 @@ def test_out_without_room_for_the_run_exits_2(tmp_path, monkeypatch, capsys):
     assert line.startswith(f"capillab: --out {tmp_path / 'runs'}: 3 MB free, the run needs about 6.5")
 
 
+def test_out_without_room_even_to_open_a_run_file_says_so(tmp_path, monkeypatch, capsys):
+    """The first check comes before the plan's size is known: its line says what it needs."""
+    usage = disk.shutil.disk_usage(tmp_path)
+    monkeypatch.setattr(disk.shutil, "disk_usage", lambda p: usage._replace(free=200_000))
+    assert main(["run", "pull-off", "--sim", "--out", str(tmp_path / "runs")]) == 2
+    assert problem_lines(capsys.readouterr().err) == [
+        f"capillab: --out {tmp_path / 'runs'}: 0.2 MB free, less than the 1.05 MB any run file "
+        "needs to open and close"]
+
+
 def test_the_estimate_follows_the_plan():
     from capillab import protocols
 
