@@ -309,10 +309,11 @@ class SerialTransport(_Buffered):
     def close(self) -> None:
         from serial.urlhandler import protocol_socket
 
-        # pyserial keeps a socket:// port's socket in a private attribute; read it by name so
-        # that another pyserial (or port class) without it falls back to its own close
+        # pyserial keeps a socket:// port's socket in a private attribute (set by its open; the
+        # type stubs do not declare it)
         port = self._port
-        sock = getattr(port, "_socket", None) if isinstance(port, protocol_socket.Serial) else None
+        sock = (port._socket if isinstance(port, protocol_socket.Serial)   # pyright: ignore[reportAttributeAccessIssue]
+                else None)
         if isinstance(sock, socket.socket):
             # pyserial's socket:// close (protocol_socket.Serial.close, pyserial 3.5) sleeps
             # 0.3 s "in case of quick reconnects"; the reconnects here keep their own waits, and
