@@ -152,6 +152,18 @@ DEFAULT_FORM = '"RH=" 4.1 RH " " U5 "T=" 4.1 T " " U3 #r #n'
 _TOKEN = re.compile(r'"[^"]*"|\S+')
 
 
+def _answer_cr_lines(sim, data: bytes) -> bytes:
+    """The replies to every whole command line (CR-terminated, a LF ignored) in ``sim``'s
+    buffer after ``data``; the rest stays buffered. Both instruments take CR-terminated
+    commands (HMT330 user's guide, serial commands; Alicat serial primer)."""
+    sim._buf += data
+    out = b""
+    while b"\r" in sim._buf:
+        line, sim._buf = sim._buf.split(b"\r", 1)
+        out += sim._command(line.replace(b"\n", b"").decode("ascii", "replace"))
+    return out
+
+
 class HMT330Sim:
     def __init__(self, box: EnvironmentBox, interval: float = 1.0):
         self.box = box
@@ -237,12 +249,7 @@ class HMT330Sim:
 
     def feed(self, data: bytes) -> bytes:
         with self.lock:
-            self._buf += data
-            out = b""
-            while b"\r" in self._buf:
-                line, self._buf = self._buf.split(b"\r", 1)
-                out += self._command(line.replace(b"\n", b"").decode("ascii", "replace"))
-            return out
+            return _answer_cr_lines(self, data)
 
     def tick(self) -> bytes:
         """Continuous output (``R``) due now, if any."""
@@ -456,12 +463,7 @@ class AlicatSim:
     def feed(self, data: bytes) -> bytes:
         # under the box's lock: the supply valve (another server's thread) changes the flow too
         with self.box.lock:
-            self._buf += data
-            out = b""
-            while b"\r" in self._buf:
-                line, self._buf = self._buf.split(b"\r", 1)
-                out += self._command(line.replace(b"\n", b"").decode("ascii", "replace"))
-            return out
+            return _answer_cr_lines(self, data)
 
 
 class PushPtyServer(PtyServer):
