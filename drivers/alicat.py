@@ -183,7 +183,7 @@ def _spec():
 
     from .interfaces import FlowController, Stoppable
     from .registry import STOP_GENERATOR, DriverSpec, LinkConfig
-    from .transport import open_transport
+    from .transport import open_driver
 
     class AlicatConfig(LinkConfig):
         unit_id: Literal["A", "B", "C", "D", "E", "F", "G", "H", "I", "J", "K", "L", "M",
@@ -196,13 +196,11 @@ def _spec():
         supply_valve: str | None = None
 
     def build(config, name, deps, env):
-        transport = open_transport(config.url, name=name, timeout=config.timeout)
-        try:
+        def make(transport):
             return AlicatMFC(transport, config.unit_id, name=name, flow_unit=config.flow_unit,
                              full_scale=config.full_scale, safe_flow=config.safe_flow)
-        except Exception:
-            transport.close()
-            raise
+
+        return open_driver(config, name, make)
 
     return DriverSpec("alicat-mc", AlicatConfig, build, (FlowController, Stoppable), simulator="alicat-mc",
                       stop_rank=STOP_GENERATOR,

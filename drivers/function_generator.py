@@ -205,18 +205,16 @@ class FunctionGenerator(ScpiInstrument):
 def _spec(model: str):
     from .interfaces import Stoppable, Waveform, WaveformState
     from .registry import STOP_GENERATOR, DriverSpec, LinkConfig
-    from .transport import open_transport
+    from .transport import open_driver
 
     class GeneratorConfig(LinkConfig):
         visa: str | None = None
 
     def build(config, name, deps, env):
-        transport = open_transport(config.url, name=name, timeout=config.timeout)
-        try:
+        def make(transport):
             return FunctionGenerator(transport, name=name, model=model)
-        except Exception:
-            transport.close()
-            raise
+
+        return open_driver(config, name, make)
 
     return DriverSpec(f"agilent-{model.lower()}", GeneratorConfig, build, (Waveform, WaveformState, Stoppable),
                       simulator="agilent-33220a", stop_rank=STOP_GENERATOR,

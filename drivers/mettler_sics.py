@@ -227,7 +227,7 @@ def _spec():
 
     from .interfaces import Balance, Tareable
     from .registry import DriverSpec, LinkConfig
-    from .transport import open_transport
+    from .transport import open_driver
 
     class SICSConfig(LinkConfig):
         timeout: Annotated[float, Quantity("s", gt=0, le=60)] = 1.0
@@ -235,13 +235,11 @@ def _spec():
         model: str = "Mettler Toledo MT-SICS"
 
     def build(config, name, deps, env):
-        transport = open_transport(config.url, name=name, timeout=config.timeout)
-        try:
+        def make(transport):
             return MettlerSICS(transport, name=name, model=config.model,
                                stable_timeout=config.stable_timeout)
-        except Exception:
-            transport.close()
-            raise
+
+        return open_driver(config, name, make)
 
     return DriverSpec("mettler-sics", SICSConfig, build, (Balance, Tareable), simulator="mettler-balance",
                       description="Mettler Toledo balance, MT-SICS over RS-232/USB serial")

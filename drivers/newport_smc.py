@@ -273,7 +273,7 @@ def _spec():
 
     from .interfaces import Positioner, Referenceable, Stoppable
     from .registry import STOP_STAGE, DriverSpec, LinkConfig
-    from .transport import open_transport
+    from .transport import open_driver
 
     class SMC100Config(LinkConfig):
         address: int = 1
@@ -290,14 +290,12 @@ def _spec():
         return {"velocity": (config.max_velocity, "the bench file's max_velocity")}
 
     def build(config, name, deps, env):
-        transport = open_transport(config.url, name=name, timeout=config.timeout)
-        try:
+        def make(transport):
             return SMC100(transport, address=config.address, name=name, unit_scale=config.unit_scale,
                           home_timeout=config.home_timeout, stop_settle=config.stop_settle,
                           following_error=config.following_error)
-        except Exception:
-            transport.close()
-            raise
+
+        return open_driver(config, name, make)
 
     return DriverSpec("newport-smc100", SMC100Config, build, (Positioner, Referenceable, Stoppable),
                       simulator="newport-smc100", stop_rank=STOP_STAGE, ratings=ratings,

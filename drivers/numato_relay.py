@@ -133,18 +133,16 @@ def _spec():
 
     from .interfaces import Stoppable, Valve
     from .registry import STOP_VALVE, DriverSpec, LinkConfig
-    from .transport import open_transport
+    from .transport import open_driver
 
     class NumatoRelayConfig(LinkConfig):
         channel: Annotated[int, Field(ge=0, le=len(RELAY_NAMES) - 1)] = 0   # the relay the valve is wired to
 
     def build(config, name, deps, env):
-        transport = open_transport(config.url, name=name, timeout=config.timeout)
-        try:
+        def make(transport):
             return NumatoRelay(transport, config.channel, name=name)
-        except Exception:
-            transport.close()
-            raise
+
+        return open_driver(config, name, make)
 
     return DriverSpec("numato-relay", NumatoRelayConfig, build, (Valve, Stoppable), simulator="numato-relay",
                       stop_rank=STOP_VALVE,

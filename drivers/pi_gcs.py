@@ -646,7 +646,7 @@ def _spec():
         TravelLimited,
     )
     from .registry import STOP_STAGE, DriverSpec, LinkConfig
-    from .transport import open_transport
+    from .transport import open_driver
 
     class PIGCS2Config(LinkConfig):
         timeout: Annotated[float, Quantity("s", gt=0, le=60)] = 0.5      # short on the motion path (issue 11)
@@ -668,8 +668,7 @@ def _spec():
         return {"velocity": MAX_VELOCITY[config.model]} if config.model in MAX_VELOCITY else {}
 
     def build(config, name, deps, env):
-        transport = open_transport(config.url, name=name, timeout=config.timeout)
-        try:
+        def make(transport):
             return PIGCS2(transport, name=name, model=config.model, axis=config.axis,
                           address=config.address, unit_scale=config.unit_scale,
                           servo_cycle=config.servo_cycle, stop_settle=config.stop_settle,
@@ -678,9 +677,8 @@ def _spec():
                           rest_window=config.rest_window or REST_WINDOWS.get(config.model),
                           profile_lag=(config.profile_lag if config.profile_lag is not None
                                        else PROFILE_LAGS.get(config.model)))
-        except Exception:
-            transport.close()
-            raise
+
+        return open_driver(config, name, make)
 
     return DriverSpec("pi-gcs2", PIGCS2Config, build,
                       (Positioner, Referenceable, Servoed, Stoppable, EmergencyStoppable, TravelLimited),

@@ -556,6 +556,18 @@ def parse_url(url: str) -> dict:
     return out
 
 
+def open_driver(config, name: str, make):
+    """A driver on a fresh link to ``config.url`` (``config.timeout``): ``make(transport)``,
+    the link closed again when the driver cannot be made (a wrong answer to its identity
+    query, say), so a failed open leaves no port held."""
+    transport = open_transport(config.url, name=name, timeout=config.timeout)
+    try:
+        return make(transport)
+    except Exception:
+        transport.close()
+        raise
+
+
 def open_transport(url: str, name: str = "", timeout: float = 1.0,
                    idle_timeout: float | None = None) -> Transport:
     """Open the transport that ``url`` names (see module docstring). ``timeout`` (overall limit

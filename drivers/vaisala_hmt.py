@@ -125,19 +125,17 @@ def _spec():
 
     from .interfaces import HumiditySensor
     from .registry import DriverSpec, LinkConfig
-    from .transport import open_transport
+    from .transport import open_driver
 
     class HMTConfig(LinkConfig):
         timeout: Annotated[float, Quantity("s", gt=0, le=60)] = 2.0
         model: str = "Vaisala HMT330"
 
     def build(config, name, deps, env):
-        transport = open_transport(config.url, name=name, timeout=config.timeout)
-        try:
+        def make(transport):
             return VaisalaHMT(transport, name=name, model=config.model)
-        except Exception:
-            transport.close()
-            raise
+
+        return open_driver(config, name, make)
 
     return DriverSpec("vaisala-hmt330", HMTConfig, build, (HumiditySensor,), simulator="vaisala-hmt330",
                       description="Vaisala HMT330 humidity/temperature transmitter (RS-232 ASCII)")
