@@ -762,13 +762,15 @@ def calibrate_shuttle_figures(run: Run, result: dict) -> dict:
 def granular_figures(run: Run, result: dict) -> dict:
     """The pile's water content against time (every n-th sample, +- the fit's residual rms) and
     the fitted drying curve (analysis/granular.py: a constant-rate stage, then a falling rate
-    towards equilibrium), with the critical time; the slope failures marked."""
+    towards equilibrium, or the constant-rate line alone when the run did not resolve the
+    falling rate), with the critical time; the slope failures marked."""
     from .granular import drying_curve
 
     s = run.streams.get("water_content")
     ev = result.get("evaporation") or {}
     keys = ("initial_water_content", "rate_water_content", "critical_time", "equilibrium_water_content")
-    if s is None or not len(s.time) or not all(isinstance(ev.get(k), (int, float)) for k in keys):
+    whole = all(isinstance(ev.get(k), (int, float)) for k in keys)
+    if s is None or not len(s.time) or not all(isinstance(ev.get(k), (int, float)) for k in keys[:2]):
         return {}
     plt = _plt()
     fig, ax = plt.subplots()
@@ -778,14 +780,24 @@ def granular_figures(run: Run, result: dict) -> dict:
     ax.errorbar(s.time[::step] / hours, s.value[::step] * 100, yerr=np.full(len(s.time[::step]), rms * 100),
                 fmt="o", ms=2.5, capsize=1.5, color="0.35", label="measured (+- fit rms)")
     tt = np.linspace(float(s.time[0]), float(s.time[-1]), 300)
-    ax.plot(tt / hours, drying_curve(tt, *(ev[k] for k in keys)) * 100, "C1-", lw=1.2, label="fitted drying curve")
-    tc = ev["critical_time"]
-    ax.axvline(tc / hours, color="k", ls="--", lw=0.8,
-               label=f"critical time {plus_minus(tc / hours, _std_of(ev, 'critical_time', 1 / hours))} h")
+    # the curve's times count from the wetting, the streams' from the run's start
+    wet = run.events_of("wetting")
+    t_wet = float(wet[0].time) if wet else 0.0
+    if whole:
+        ax.plot(tt / hours, drying_curve(tt - t_wet, *(ev[k] for k in keys)) * 100, "C1-", lw=1.2,
+                label="fitted drying curve")
+        tc = ev["critical_time"] + t_wet
+        ax.axvline(tc / hours, color="k", ls="--", lw=0.8,
+                   label=f"critical time {plus_minus(tc / hours, _std_of(ev, 'critical_time', 1 / hours))} h")
+    else:
+        w0, rate = ev["initial_water_content"], ev["rate_water_content"]
+        ax.plot(tt / hours, (w0 - rate * (tt - t_wet)) * 100, "C1-", lw=1.2,
+                label="fitted constant-rate line (falling rate not resolved)")
     for i, f in enumerate(result.get("failures") or []):
         if isinstance(f, dict) and isinstance(f.get("time"), (int, float)):
-            ax.axvline(f["time"] / hours, color="C3", ls=":", lw=0.8, label="slope failure" if i == 0 else None)
-    ax.set_xlabel("time (h)")
+            ax.axvline((f["time"] + t_wet) / hours, color="C3", ls=":", lw=0.8,
+                       label="slope failure" if i == 0 else None)
+    ax.set_xlabel("time since the run's start (h)")
     ax.set_ylabel("water content (%)")
     ax.set_title("granular-evaporation: drying of the pile", fontsize=9)
     ax.legend(fontsize=7)

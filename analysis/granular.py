@@ -16,6 +16,13 @@ the balance's zero drift (type B: the fit repeated on W shifted by +- drift_std 
 half the difference of the two; a drift is a slope the rate cannot tell from evaporation)
 and the one weighing of the grains (the residual scatter, on the offsets W0, W_c, W_e),
 added in quadrature; derived quantities by first-order propagation through the covariance.
+A run that does not resolve the falling-rate period (shorter than the constant-rate period, or
+fewer than three weighings on either side of the kink, a singular fit, or a curve that fits
+the weighings no better than a line: F-test of the extra two parameters, p > 0.001) gets the
+constant-rate line alone (ordinary least squares, its scatter at least the balance's digit
+step's quantisation q^2 / 12, the drift a slope of drift_std / m_grains), with W_c, t_c, W_e and
+tau None and a flag; four parameters fitted to a line would give numbers and stds that mean
+nothing.
 
 Slope: every frame measured by the image mode ``slope`` (analysis.image.slope); a layer has
 fallen between two consecutive good frames when ``slope_change`` says so. The event lies
@@ -40,9 +47,11 @@ def drying_curve(t, w0: float, rate: float, t_c: float, w_e: float) -> np.ndarra
     """W at ``t`` s after wetting (module docstring)."""
     t = np.asarray(t, dtype=float)
     w_c = w0 - rate * t_c
-    tau = (w_c - w_e) / rate
-    with np.errstate(over="ignore"):
-        falling = w_e + (w_c - w_e) * np.exp(-np.maximum(t - t_c, 0.0) / tau)
+    gap = w_c - w_e
+    # W_e at or above W_c is no drying curve; the fit may still try it, so the curve goes on
+    # flat at W_c there (its limit as W_e rises to W_c), finite everywhere for the optimiser
+    decay = np.exp(-np.maximum(t - t_c, 0.0) * rate / (gap if gap > 0 else 1.0))
+    falling = w_e + gap * decay if gap > 0 else np.full_like(t, w_c)
     return np.where(t <= t_c, w0 - rate * t, falling)
 
 
@@ -90,14 +99,55 @@ def _derived(p) -> np.ndarray:
     return np.array([w_c, (w_c - w_e) / rate])
 
 
-def fit_drying(t, w, grain_mass: float, drift_std: float = 0.0) -> dict:
-    """The drying curve through W(t) (t in s after wetting), with stds (module docstring)."""
-    t, w = np.asarray(t, float), np.asarray(w, float)
-    ok = np.isfinite(t) & np.isfinite(w)
-    t, w = t[ok], w[ok]
-    if len(t) < 8:
-        raise ValueError(f"only {len(t)} water-content samples: at least 8 are needed for the drying curve")
+def _line(t, w):
+    """W = W0 - r0 t by least squares: (W0, r0), their covariance (type A) and the residual rms."""
+    design = np.column_stack([np.ones_like(t), -t])
+    coef, *_ = np.linalg.lstsq(design, w, rcond=None)
+    resid = design @ coef - w
+    s2 = float(resid @ resid) / max(len(t) - 2, 1)
+    # a balance shows whole digits: when they hardly change, the scatter seen is not the
+    # reading's error; its quantisation (step q, uniform: q^2 / 12) is the least it can be
+    steps = np.diff(np.unique(w))
+    if not len(steps):
+        raise ValueError("the balance read one value throughout: no drying rate can be told from it")
+    s2 = max(s2, float(steps.min()) ** 2 / 12)
+    return coef, np.linalg.inv(design.T @ design) * s2, math.sqrt(s2)
+
+
+#: the F-test's p-value under which the whole curve is taken over the constant-rate line
+FALLING_RATE_P = 1e-3
+
+
+def _better_than_line(t, w, p) -> float:
+    """The p-value of the F-test of the whole curve (4 parameters) against the line (2): the
+    chance that a line's residuals drop as much by adding the kink and the falling rate."""
+    from scipy.stats import f as f_dist
+
+    design = np.column_stack([np.ones_like(t), -t])
+    coef, *_ = np.linalg.lstsq(design, w, rcond=None)
+    rss_line = float(np.sum((design @ coef - w) ** 2))
+    rss_full = float(np.sum((drying_curve(t, *p) - w) ** 2))
+    dof = len(t) - 4
+    if rss_full >= rss_line or dof < 1:
+        return 1.0
+    if rss_full <= 0.0:
+        return 0.0
+    return float(f_dist.sf((rss_line - rss_full) / 2 / (rss_full / dof), 2, dof))
+
+
+def _full_curve(t, w, grain_mass: float, drift_std: float) -> dict | str:
+    """The whole drying curve with its budget (module docstring), or why the data cannot tell
+    its four parameters apart: the kink not inside the samples with three on each side, or a
+    covariance that is not finite and positive."""
     p, cov, rms = _fit(t, w, _guess(t, w))
+    better = _better_than_line(t, w, p)
+    if better > FALLING_RATE_P:
+        return (f"the falling-rate period is not resolved in {t[-1] - t[0]:.4g} s of weighings (the whole "
+                f"curve fits them no better than a line: F-test p = {better:.2g})")
+    if np.sum(t > p[2]) < 3:
+        return f"the falling-rate period is not resolved in {t[-1] - t[0]:.4g} s of weighings"
+    if np.sum(t < p[2]) < 3:
+        return "no constant-rate period seen (W0 below the critical water content?): the line is a mean rate"
     shift = drift_std * t / grain_mass
     p_hi = _fit(t, w + shift, p)[0]
     p_lo = _fit(t, w - shift, p)[0]
@@ -114,36 +164,78 @@ def fit_drying(t, w, grain_mass: float, drift_std: float = 0.0) -> dict:
         jac[:, i] = (_derived(p + step) - _derived(p - step)) / (2 * step[i])
     d_drift = 0.5 * np.abs(_derived(p_hi) - _derived(p_lo))
     d_drift[0] = math.hypot(d_drift[0], rms)
-    d_std = np.sqrt(np.diag(jac @ cov @ jac.T) + d_drift ** 2)
-    out = {k: float(v) for k, v in zip(PARAMS, p)}
+    with np.errstate(invalid="ignore", over="ignore"):
+        d_var = np.diag(jac @ cov @ jac.T) + d_drift ** 2
+    variances = np.concatenate([np.diag(cov_total), d_var])
+    if not (np.all(np.isfinite(cov_total)) and np.all(np.isfinite(variances)) and np.all(variances > 0)):
+        return "the weighings do not tell the drying curve's four parameters apart (a singular fit)"
+    d_std = np.sqrt(d_var)
+    out: dict = {k: float(v) for k, v in zip(PARAMS, p)}
     out.update({f"{k}_std": float(math.sqrt(cov_total[i, i])) for i, k in enumerate(PARAMS)})
     out.update({"critical_water_content": float(d[0]), "critical_water_content_std": float(d_std[0]),
                 "falling_rate_time_constant": float(d[1]), "falling_rate_time_constant_std": float(d_std[1]),
                 "rate": float(p[1] * grain_mass), "rate_std": float(math.sqrt(cov_total[1, 1]) * grain_mass),
-                "residual_rms": rms, "samples": int(len(t)),
+                "residual_rms": rms, "model": "constant rate, then falling rate",
                 "drift_std_components": {k: float(v) for k, v in zip(PARAMS, type_b)}})
-    out["_covariance"] = cov_total
-    flags = []
-    if p[2] >= t[-1]:
-        flags.append("the run ended before the falling-rate period: W_c, W_e and tau are extrapolated")
-    if p[2] <= t[0]:
-        flags.append("no constant-rate period seen: W0 was below the critical water content")
-    out["flags"] = flags
+    out["_curve"], out["_params"], out["_covariance"] = drying_curve, p, cov_total
+    return out
+
+
+def _line_only(t, w, grain_mass: float, drift_std: float) -> dict:
+    """The constant-rate line alone, when the falling-rate period is not resolved: W0 and r0
+    with the same budget (type A from the line's fit; type B the balance's drift, a slope of
+    drift_std / m_grains, and the grains' one weighing on W0); the kink, W_e and tau unknown."""
+    (w0, rate), cov, rms = _line(t, w)
+    cov_total = cov + np.diag([rms ** 2, (drift_std / grain_mass) ** 2])
+    out: dict = {"initial_water_content": float(w0), "initial_water_content_std": float(math.sqrt(cov_total[0, 0])),
+                 "rate_water_content": float(rate), "rate_water_content_std": float(math.sqrt(cov_total[1, 1])),
+                 "rate": float(rate * grain_mass), "rate_std": float(math.sqrt(cov_total[1, 1]) * grain_mass),
+                 "residual_rms": rms, "model": "constant rate only",
+                 "drift_std_components": {"initial_water_content": 0.0,
+                                          "rate_water_content": float(drift_std / grain_mass)}}
+    for k in ("critical_time", "critical_water_content", "equilibrium_water_content", "falling_rate_time_constant"):
+        out[k] = out[f"{k}_std"] = None
+    out["_curve"], out["_params"], out["_covariance"] = _constant_rate, np.array([w0, rate]), cov_total
+    return out
+
+
+def _constant_rate(t, w0: float, rate: float) -> np.ndarray:
+    """W at ``t`` s on the constant-rate line W0 - r0 t."""
+    return w0 - rate * np.asarray(t, dtype=float)
+
+
+def fit_drying(t, w, grain_mass: float, drift_std: float = 0.0) -> dict:
+    """The drying curve through W(t) (t in s after wetting), with stds (module docstring).
+    When the samples do not resolve its falling-rate period (a run shorter than the
+    constant-rate period, or too few weighings after the kink), only the constant-rate line
+    is fitted, W_c, t_c, W_e and tau are None, and a flag says so."""
+    t, w = np.asarray(t, float), np.asarray(w, float)
+    ok = np.isfinite(t) & np.isfinite(w)
+    t, w = t[ok], w[ok]
+    if len(t) < 8:
+        raise ValueError(f"only {len(t)} water-content samples: at least 8 are needed for the drying curve")
+    out = _full_curve(t, w, grain_mass, drift_std)
+    if isinstance(out, str):
+        why = out
+        out = _line_only(t, w, grain_mass, drift_std)
+        out["flags"] = [f"{why}: only the constant-rate line is fitted (W_c, t_c, W_e and tau not determined)"]
+    else:
+        out["flags"] = []
+    out["samples"] = int(len(t))
     return out
 
 
 def curve_at(fit: dict, t: float) -> tuple[float, float, float]:
     """W, its std and the rate |dW/dt| at ``t`` s after wetting, from a ``fit_drying`` result."""
-    p = np.array([fit[k] for k in PARAMS])
-    cov = fit["_covariance"]
-    w = float(drying_curve(t, *p))
-    grad = np.zeros(4)
-    for i in range(4):
-        step = np.zeros(4)
+    curve, p, cov = fit["_curve"], fit["_params"], fit["_covariance"]
+    w = float(curve(t, *p))
+    grad = np.zeros(len(p))
+    for i in range(len(p)):
+        step = np.zeros(len(p))
         step[i] = 1e-6 * max(abs(p[i]), 1e-12)
-        grad[i] = (drying_curve(t, *(p + step)) - drying_curve(t, *(p - step))) / (2 * step[i])
+        grad[i] = (curve(t, *(p + step)) - curve(t, *(p - step))) / (2 * step[i])
     h = 1.0
-    rate = abs(float(drying_curve(t + h, *p) - drying_curve(t - h, *p))) / (2 * h)
+    rate = abs(float(curve(t + h, *p) - curve(t - h, *p))) / (2 * h)
     return w, float(math.sqrt(max(grad @ cov @ grad, 0.0))), rate
 
 

@@ -86,10 +86,14 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("protocols", nargs="*")
     p.add_argument("--idle", type=float, default=10.0, help="seconds the served bench sits idle first")
+    p.add_argument("--keep", metavar="DIR", help="write the bench files and run files here and keep them "
+                                                 "(by default a temporary folder, removed at the end)")
     args = p.parse_args()
     names = args.protocols or list(protocols.PROTOCOLS)
     failed = tried = 0
-    with tempfile.TemporaryDirectory() as folder:
+    with tempfile.TemporaryDirectory() as scratch:
+        folder = args.keep or scratch
+        os.makedirs(folder, exist_ok=True)
         for name in names:
             tried += 1
             failed += not one(name, protocols.load(name).BENCH, args.idle, folder)

@@ -181,15 +181,19 @@ class GranularEvaporation(Protocol):
     @staticmethod
     def summary(r: dict) -> str:
         e = r["evaporation"]
-        lines = [f"drying curve: {e['rate'] * 3.6e6:.4g} +- {e['rate_std'] * 3.6e6:.2g} g/h "
-                 f"({e['rate_water_content'] * 360000:.4g} +- {e['rate_water_content_std'] * 360000:.2g} %/h of W) "
-                 f"until W_c = {100 * e['critical_water_content']:.4g} +- "
-                 f"{100 * e['critical_water_content_std']:.2g} % "
-                 f"at {e['critical_time'] / 3600:.3g} +- {e['critical_time_std'] / 3600:.2g} h; then to "
-                 f"W_e = {100 * e['equilibrium_water_content']:.4g} +- "
-                 f"{100 * e['equilibrium_water_content_std']:.2g} % "
-                 f"with tau = {e['falling_rate_time_constant'] / 3600:.3g} +- "
-                 f"{e['falling_rate_time_constant_std'] / 3600:.2g} h",
+        line = (f"drying curve: {e['rate'] * 3.6e6:.4g} +- {e['rate_std'] * 3.6e6:.2g} g/h "
+                f"({e['rate_water_content'] * 360000:.4g} +- {e['rate_water_content_std'] * 360000:.2g} %/h of W)")
+        if e.get("critical_time") is None:
+            line += " (constant rate: the falling-rate period not resolved)"
+        else:
+            line += (f" until W_c = {100 * e['critical_water_content']:.4g} +- "
+                     f"{100 * e['critical_water_content_std']:.2g} % "
+                     f"at {e['critical_time'] / 3600:.3g} +- {e['critical_time_std'] / 3600:.2g} h; then to "
+                     f"W_e = {100 * e['equilibrium_water_content']:.4g} +- "
+                     f"{100 * e['equilibrium_water_content_std']:.2g} % "
+                     f"with tau = {e['falling_rate_time_constant'] / 3600:.3g} +- "
+                     f"{e['falling_rate_time_constant_std'] / 3600:.2g} h")
+        lines = [line,
                  f"{'W from (%)':>11} {'W to (%)':>9} {'angle (deg)':>16} {'frames':>6}"]
         for p in r["angle_vs_water_content"]:
             lines.append(f"{100 * p['water_content_from']:>11.4g} {100 * p['water_content_to']:>9.4g} "

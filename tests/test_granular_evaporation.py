@@ -96,3 +96,36 @@ def test_bad_settings_refused_naming_the_key(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "water_content" in err[0]
     assert not list(tmp_path.glob("*.h5"))
+
+
+# the weighings of a 90 s served run (W against s since wetting, a 1 mg balance on 0.2 kg of
+# grains): four parameters fitted to them once ended in NaN ("array must not contain infs or NaNs")
+SHORT_RUN_T = np.array([1.04415, *(5.022075 + 5.0 * np.arange(18))])
+SHORT_RUN_W = 0.0124 - 5e-6 * np.array([0, 0, 1, 0, -1, 1, 0, 0, 1, 1, 0, 1, 1, 1, 1, 1, 1, 1, 1])
+
+
+def _short_run(rng, rate=9e-8, readability=5e-6, noise=2e-6):
+    t = 1.0 + 5.0 * np.arange(19)
+    w = 0.0124 - rate * t + noise * rng.standard_normal(len(t))
+    return t, readability * np.round(w / readability)
+
+
+def test_a_run_too_short_for_the_falling_rate_gets_the_constant_rate_line_alone():
+    """Lambert 2010, sec. 6.8.2: a run of minutes sees only the constant-rate period. The
+    analysis must say so (None for W_c, t_c, W_e, tau and a flag) rather than fit four
+    parameters to a line, and the rate it reports must be within its std of the truth."""
+    from capillab.analysis.granular import fit_drying
+
+    fit = fit_drying(SHORT_RUN_T, SHORT_RUN_W, 0.2, 2e-10)
+    assert fit["model"] == "constant rate only" and "not resolved" in fit["flags"][0]
+    assert all(fit[k] is None for k in ("critical_time", "critical_water_content",
+                                        "equilibrium_water_content", "falling_rate_time_constant"))
+    assert all(math.isfinite(fit[k]) and fit[k] > 0 for k in ("rate_std", "initial_water_content_std"))
+    rng = np.random.default_rng(7)
+    z, whole = [], 0
+    for _ in range(100):
+        fit = fit_drying(*_short_run(rng), 0.2, 2e-10)
+        whole += fit["model"] != "constant rate only"
+        z.append(_z(fit["rate_water_content"], fit["rate_water_content_std"], 9e-8))
+    assert whole <= 3 and max(abs(v) for v in z) < 4
+    assert 0.7 < float(np.std(z)) < 1.3 and abs(float(np.mean(z))) < 0.3
