@@ -40,6 +40,7 @@ import numpy as np
 
 from .image.slope import SlopeError, measure_slope, slope_change
 
+W_UNITS = "kg water / kg grains"
 PARAMS = ("initial_water_content", "rate_water_content", "critical_time", "equilibrium_water_content")
 
 
@@ -321,5 +322,11 @@ def analyze_run(run) -> dict:
     evaporation = {k: v for k, v in fit.items() if not k.startswith("_") and k != "flags"}
     return {"grain_mass": m_g, "evaporation": evaporation, "angle_vs_water_content": steps,
             "failures": events, "frames": len(measured), "flags": flags,
-            "units": {"rate": "kg/s", "rate_water_content": "1/s", "time": "s since wetting",
-                      "angle": "deg", "water_content": "kg water / kg grains"}}
+            "units": {"grain_mass": "kg", "rate": "kg/s", "rate_water_content": "1/s",
+                      "time": "s since wetting", "critical_time": "s since wetting",
+                      "from_time": "s since wetting", "to_time": "s since wetting",
+                      "after_frame_time": "s since wetting", "before_frame_time": "s since wetting",
+                      "falling_rate_time_constant": "s", "angle": "deg", "angle_before": "deg",
+                      "angle_after": "deg", "water_content": W_UNITS, "initial_water_content": W_UNITS,
+                      "critical_water_content": W_UNITS, "equilibrium_water_content": W_UNITS,
+                      "water_content_from": W_UNITS, "water_content_to": W_UNITS, "residual_rms": W_UNITS}}

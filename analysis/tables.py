@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -77,22 +78,59 @@ def to_dataframe(run: Run, resample: str | None = None, rate: float | None = Non
 
 
 def results_table(results: dict) -> list[dict]:
-    """Per-cycle rows (lists of equal length) and one row of scalars."""
+    """Per-cycle rows (lists of equal length) and one row of scalars, those of nested results
+    under dotted keys (``evaporation.rate``); lists of records are in :func:`item_tables`."""
     units = results.get("units") or {}
     lists = {k: v for k, v in results.items() if isinstance(v, list) and v
              and all(isinstance(x, (int, float)) or x is None for x in v)}
     n = max((len(v) for v in lists.values()), default=0)
     per = {k: v for k, v in lists.items() if len(v) == n}
     rows = [{_label(k, units): v[i] for k, v in per.items()} | {"row": i + 1} for i in range(n)]
-    scalars = {_label(k, units): v for k, v in results.items()
+    scalars = {_label(k, units): v for k, v in flat_scalars(results).items()
                if isinstance(v, (int, float, str)) and not isinstance(v, bool)}
     if scalars:
         rows.append({"row": "run"} | scalars)
     return rows
 
 
+def flat_scalars(results: dict) -> dict:
+    """Every scalar result (number, text or None), a nested result's under its dotted key
+    (``evaporation.rate``, ``laws.static.theta_s``); ``units`` left out."""
+    out: dict = {}
+
+    def walk(prefix: str, d: dict) -> None:
+        for k, v in d.items():
+            key = f"{prefix}{k}"
+            if isinstance(v, dict):
+                if key != "units":
+                    walk(f"{key}.", v)
+            elif v is None or isinstance(v, (int, float, str)):
+                out[key] = v
+    walk("", results)
+    return out
+
+
+def item_tables(results: dict) -> dict[str, list[dict]]:
+    """Each result that is a list of records (dicts of numbers, text or None: an uncertainty
+    budget's components, a run's failures or cycles) as a table, a row per item."""
+    def record(x) -> bool:
+        return isinstance(x, dict) and bool(x) and all(v is None or isinstance(v, (int, float, str))
+                                                       for v in x.values())
+    return {k: v for k, v in results.items() if isinstance(v, list) and v and all(record(x) for x in v)}
+
+
+def unit_of(key: str, units: dict) -> str:
+    """A result's units: by its key, else by its last dotted part (a nested result's units
+    are keyed by their own name); a standard uncertainty's are its value's."""
+    for k in (key, key.rsplit(".", 1)[-1]):
+        if units.get(k):
+            return str(units[k])
+    return unit_of(key[:-4], units) if key.endswith("_std") else ""
+
+
 def _label(key: str, units: dict) -> str:
-    return f"{key} ({units[key]})" if units.get(key) else key
+    unit = unit_of(key, units)
+    return f"{key} ({unit})" if unit else key
 
 
 EXPORT_FORMATS = ("csv", "netcdf", "parquet", "tidy-csv")
@@ -139,16 +177,22 @@ def cf_units(units: str) -> str:
     """capillab's units text as UDUNITS-2 units, which the CF conventions require (CF 1.8,
     section 3.1): dimensionless is "1" (also "fraction ..."), "deg" is "degree", a pixel is a
     count ("m/px" is "m"), "X per unit Y" of a dimensionless Y is "X"."""
-    import re
-
     u = (units or "").strip()
     if u in ("", "-") or u.startswith("fraction"):
         return "1"
     u = re.sub(r"\s+per unit\b.*$", "", u)
+    # "s since wetting" is a duration in s: "since" a date (CF's time units) only before a digit
+    u = re.sub(r"\s+since\s+(?!\d).*$", "", u)
     u = re.sub(r"\bdeg\b", "degree", u)
     u = re.sub(r"\s*/\s*px\b", "", u)
     u = re.sub(r"\bpx\b", "1", u)
     return u or "1"
+
+
+def _nc_name(key: str) -> str:
+    """A result's netCDF variable: ``result_`` and its key, dots and dashes as underscores
+    (CF 1.8, section 2.3: letters, digits and underscores)."""
+    return "result_" + re.sub(r"[^A-Za-z0-9_]", "_", key)
 
 
 def _cf_attrs(units: str, long_name: str) -> dict:
@@ -196,11 +240,12 @@ def to_netcdf_dataset(run: Run):
                            {"long_name": "units of event_value, per event"})
     results = run.results or {}
     units = results.get("units") if isinstance(results.get("units"), dict) else {}
-    for key, value in results.items():
-        name = f"result_{key}"
-        attrs = _cf_attrs(str(units.get(key, "")), f"result {key}")
-        if f"{key}_std" in results:
-            attrs["ancillary_variables"] = f"result_{key}_std"
+    values = flat_scalars(results) | {k: v for k, v in results.items() if _number_list(v)}
+    for key, value in values.items():
+        name = _nc_name(key)
+        attrs = _cf_attrs(unit_of(key, units), f"result {key}")
+        if f"{key}_std" in values:
+            attrs["ancillary_variables"] = _nc_name(f"{key}_std")
         if key.endswith("_std"):
             attrs["long_name"] = f"standard uncertainty of {key[:-4]}"
         if _numbers(value):
@@ -208,6 +253,18 @@ def to_netcdf_dataset(run: Run):
         elif _number_list(value):
             arr = np.array([np.nan if x is None else x for x in value], float)
             data[name] = (f"result_{len(arr)}", arr, attrs)
+    for table, rows in item_tables(results).items():
+        for column in dict.fromkeys(c for r in rows for c in r):
+            cells = [r.get(column) for r in rows]
+            dim = _nc_name(f"{table}_item")
+            attrs = _cf_attrs(unit_of(column, units), f"result {table}, each item's {column}")
+            if all(_numbers(c) or c is None for c in cells):
+                data[_nc_name(f"{table}.{column}")] = (
+                    dim, np.array([np.nan if c is None else c for c in cells], float), attrs)
+            else:
+                data[_nc_name(f"{table}.{column}")] = (
+                    dim, np.array(["" if c is None else str(c) for c in cells], dtype=object),
+                    {"long_name": attrs["long_name"]})
     sample = run.meta("sample", {}) or {}
     sample_units = run.sample_units()
     if isinstance(sample, dict):
@@ -274,18 +331,46 @@ def _tidy(run: Run):
     results = run.results or {}
     units = results.get("units") if isinstance(results.get("units"), dict) else {}
     rows = []
-    for key, value in results.items():
+    for key, value in flat_scalars(results).items():
         if _numbers(value):
-            rows.append(("result", key, math.nan, float(value), str(units.get(key, "")), -1, ""))
-        elif _number_list(value):
+            rows.append(("result", key, math.nan, float(value), unit_of(key, units), -1, ""))
+    for key, value in results.items():
+        if _number_list(value):
             rows += [("result", key, math.nan, math.nan if x is None else float(x),
-                      str(units.get(key, "")), i, "") for i, x in enumerate(value)]
+                      unit_of(key, units), i, "") for i, x in enumerate(value)]
+    for table, items in item_tables(results).items():
+        for i, item in enumerate(items):
+            # an item's text (a budget component's name, type and source) goes with its numbers
+            text = "; ".join(f"{k}={v}" for k, v in item.items() if isinstance(v, str))
+            rows += [("result", f"{table}.{k}", math.nan, float(v), unit_of(k, units), i, text)
+                     for k, v in item.items() if _numbers(v)]
     if rows:
         parts.append(pd.DataFrame(rows, columns=["kind", "name", "time", "value", "units", "cycle",
                                                  "detail"]))
     if not parts:
         return pd.DataFrame(columns=["kind", "name", "time", "value", "units", "cycle", "detail"])
     return pd.concat(parts, ignore_index=True)
+
+
+def _export_item_tables(run: Run, prefix: Path, fmt: str, meta: dict) -> list[Path]:
+    """Each list of records among the results (:func:`item_tables`) as its own table,
+    ``<stem>.results.<name>.csv`` (columns labelled with their units) or ``.parquet``."""
+    import pandas as pd
+
+    results = run.results or {}
+    units = results.get("units") if isinstance(results.get("units"), dict) else {}
+    written = []
+    for table, items in item_tables(results).items():
+        df = pd.DataFrame(items)
+        df.insert(0, "item", range(len(df)))
+        p = prefix.with_name(f"{prefix.name}.{table}.{'csv' if fmt == 'csv' else 'parquet'}")
+        if fmt == "csv":
+            df.rename(columns={c: _label(c, units) for c in df.columns if c != "item"}).to_csv(p, index=False)
+        else:
+            _write_parquet(df, p, {c: unit_of(c, units) for c in df.columns if c != "item"},
+                           meta | {"table": f"results.{table}"})
+        written.append(p)
+    return written
 
 
 def netcdf_writer() -> str:
@@ -302,7 +387,9 @@ def export(run: Run, out_dir: str | Path, fmt: str = "csv", netcdf_engine: str |
     """The run as files other tools read, each carrying the run's uid and metadata:
 
     - ``csv``: one file per stream (``time (s)``, ``<name> (<units>)``), ``.events.csv``,
-      ``.results.csv`` and a ``.metadata.json`` sidecar;
+      ``.results.csv`` (nested results under dotted keys), ``.results.<name>.csv`` for each
+      result that is a list of records (an uncertainty budget, a run's failures) and a
+      ``.metadata.json`` sidecar;
     - ``parquet``: the same tables as Parquet, plain column names with ``units`` in each
       field's metadata and the run's metadata (``capillab``, JSON) in the schema's, plus the
       sidecar;
@@ -372,9 +459,10 @@ def export(run: Run, out_dir: str | Path, fmt: str = "csv", netcdf_engine: str |
                         rows[c] = rows[c].astype(float)
                     except (TypeError, ValueError):
                         rows[c] = rows[c].astype(str)
-            _write_parquet(rows, p, {c: str(units.get(c, "")) for c in rows.columns},
+            _write_parquet(rows, p, {c: unit_of(c, units) for c in rows.columns},
                            meta | {"table": "results"})
         written.append(p)
+        written += _export_item_tables(run, out / f"{stem}.results", fmt, meta)
     meta["streams"] = {n: {"units": s.units, "samples": len(s.time)} for n, s in run.streams.items()}
     meta["events"] = len(run.events)
     p = out / f"{stem}.metadata.json"

@@ -115,3 +115,57 @@ def test_units_become_udunits():
     for text, want in cases.items():
         assert tables.cf_units(text) == want, text
         cf_units.Unit(want)
+
+
+@pytest.fixture(scope="module")
+def nested(run):
+    """The pull-off run with results shaped like granular-evaporation's: a nested dict (with a
+    None and a dashed key) and lists of records (a budget, failures)."""
+    from dataclasses import replace
+
+    results = dict(run.results) | {
+        "evaporation": {"rate": 1.7e-8, "rate_std": 2e-10, "critical_time": None,
+                        "laws": {"hoffman-voinov-tanner": {"theta_s": 24.5}}},
+        "failures": [{"time": 54900.0, "time_std": 173.2, "angle_before": 65.0},
+                     {"time": 61500.0, "time_std": 173.3, "angle_before": 49.7}],
+        "rate_budget": [{"name": "balance drift", "type": "B", "std": 1e-10},
+                        {"name": "fit", "type": "A", "std": 2e-10}],
+        "units": dict(run.results.get("units") or {}) | {"rate": "kg/s", "time": "s since wetting",
+                                                         "angle_before": "deg"}}
+    return replace(run, results=results)
+
+
+def test_nested_results_and_lists_of_records_reach_every_format(nested, tmp_path):
+    """An analyst exporting a run keeps every result: a nested one under its dotted key (with
+    its units, a std's being its value's), each list of records as its own table."""
+    files = tables.export(nested, tmp_path / "csv", "csv")
+    row = pd.read_csv(tmp_path / "csv" / "p.results.csv").set_index("row").loc["run"]
+    assert float(row["evaporation.rate (kg/s)"]) == pytest.approx(1.7e-8)
+    assert float(row["evaporation.rate_std (kg/s)"]) == pytest.approx(2e-10)
+    assert float(row["evaporation.laws.hoffman-voinov-tanner.theta_s"]) == pytest.approx(24.5)
+    failures = pd.read_csv(tmp_path / "csv" / "p.results.failures.csv")
+    assert list(failures.columns) == ["item", "time (s since wetting)", "time_std (s since wetting)",
+                                      "angle_before (deg)"]
+    assert list(failures["time (s since wetting)"]) == [54900.0, 61500.0]
+    assert {p.name for p in files} >= {"p.results.failures.csv", "p.results.rate_budget.csv"}
+
+    tidy = tables._tidy(nested)
+    budget = tidy[tidy["name"] == "rate_budget.std"]
+    assert list(budget["value"]) == [1e-10, 2e-10] and list(budget["cycle"]) == [0, 1]
+    assert budget["detail"].iloc[0] == "name=balance drift; type=B"
+    assert tidy[tidy["name"] == "evaporation.rate"]["units"].item() == "kg/s"
+
+    xr = pytest.importorskip("xarray")
+    pytest.importorskip("h5netcdf")
+    (p,) = tables.export(nested, tmp_path / "nc", "netcdf")
+    with xr.open_dataset(p, decode_times=False) as ds:
+        assert float(ds["result_evaporation_rate"]) == pytest.approx(1.7e-8)
+        assert ds["result_evaporation_rate"].attrs["ancillary_variables"] == "result_evaporation_rate_std"
+        assert "result_evaporation_laws_hoffman_voinov_tanner_theta_s" in ds
+        assert ds["result_failures_time"].values.tolist() == [54900.0, 61500.0]
+        assert ds["result_failures_time"].attrs["units"] == "s"          # a duration, not a CF time
+        assert [str(x) for x in ds["result_rate_budget_name"].values] == ["balance drift", "fit"]
+
+    pytest.importorskip("pyarrow")
+    tables.export(nested, tmp_path / "pq", "parquet")
+    assert pd.read_parquet(tmp_path / "pq" / "p.results.failures.parquet")["time"].tolist() == [54900.0, 61500.0]
