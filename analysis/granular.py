@@ -18,11 +18,11 @@ and the one weighing of the grains (the residual scatter, on the offsets W0, W_c
 added in quadrature; derived quantities by first-order propagation through the covariance.
 A run that does not resolve the falling-rate period (shorter than the constant-rate period, or
 fewer than three weighings on either side of the kink, a singular fit, or a curve that fits
-the weighings no better than a line: F-test of the extra two parameters, p > 0.001) gets the
-constant-rate line alone (ordinary least squares, its scatter at least the balance's digit
-step's quantisation q^2 / 12, the drift a slope of drift_std / m_grains), with W_c, t_c, W_e and
-tau None and a flag; four parameters fitted to a line would give numbers and stds that mean
-nothing.
+the weighings no better than a line: the extra-sum-of-squares F-test of the two nested
+models, p > 0.001) gets the constant-rate line alone (ordinary least squares, its scatter at
+least the quantisation q^2 / 12 of the balance's digit step q, the drift a slope of drift_std /
+m_grains), with W_c, t_c, W_e and tau None and a flag; four parameters fitted to a line would
+give numbers and stds that mean nothing.
 
 Slope: every frame measured by the image mode ``slope`` (analysis.image.slope); a layer has
 fallen between two consecutive good frames when ``slope_change`` says so. The event lies
