@@ -117,12 +117,16 @@ def calibration_for(component: dict) -> str | None:
     return next((proto for word, proto in CALIBRATIONS if word in name), None)
 
 
-def budgets_of(result: dict) -> list[dict]:
+def budgets_of(result: dict, units: dict | None = None, prefix: str = "") -> list[dict]:
     """Every budget in an analysis result, one entry per reported number: {"result" (its key,
-    with [i] for a per-cycle list), "value", "std", "unit", "components" (largest first),
-    "advice" (which calibration would shrink the std most, or "")}."""
-    units = result.get("units") or {}
+    with [i] for a per-cycle list, a nested result's dotted: ``evaporation.rate``), "value",
+    "std", "unit", "components" (largest first), "advice" (which calibration would shrink the
+    std most, or "")}."""
+    units = units if units is not None else (result.get("units") or {})
     out = []
+    for key, nested in result.items():
+        if isinstance(nested, dict) and key != "units":
+            out += budgets_of(nested, units, f"{prefix}{key}.")
     for key in result:
         if not key.endswith("_budget"):
             continue
@@ -136,7 +140,7 @@ def budgets_of(result: dict) -> list[dict]:
             if not isinstance(comps, list) or not comps or not all(isinstance(c, dict) for c in comps):
                 continue
             comps = sorted(comps, key=lambda c: -float(c.get("contribution", 0.0)))
-            out.append({"result": name + (f"[{i}]" if i is not None else ""), "value": v, "std": s,
+            out.append({"result": prefix + name + (f"[{i}]" if i is not None else ""), "value": v, "std": s,
                         "unit": units.get(name, ""), "components": comps, "advice": _advice(comps)})
     return out
 

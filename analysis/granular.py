@@ -38,6 +38,7 @@ import math
 
 import numpy as np
 
+from .budget import combine, component
 from .image.slope import SlopeError, measure_slope, slope_change
 
 W_UNITS = "kg water / kg grains"
@@ -152,11 +153,11 @@ def _full_curve(t, w, grain_mass: float, drift_std: float) -> dict | str:
     shift = drift_std * t / grain_mass
     p_hi = _fit(t, w + shift, p)[0]
     p_lo = _fit(t, w - shift, p)[0]
-    type_b = 0.5 * np.abs(p_hi - p_lo)
+    drift = 0.5 * np.abs(p_hi - p_lo)
     # the grains were weighed once: that weighing's error (the residual scatter of one reading)
-    # shifts every W alike, the offsets W0 and W_e with it
-    type_b[[0, 3]] = np.hypot(type_b[[0, 3]], rms)
-    cov_total = cov + np.diag(type_b ** 2)
+    # shifts every W alike, the offsets W0, W_c and W_e with it
+    weighing = np.array([rms, 0.0, 0.0, rms])
+    cov_total = cov + np.diag(drift ** 2 + weighing ** 2)
     d = _derived(p)
     jac = np.zeros((2, 4))
     for i in range(4):
@@ -164,22 +165,40 @@ def _full_curve(t, w, grain_mass: float, drift_std: float) -> dict | str:
         step[i] = 1e-6 * max(abs(p[i]), 1e-12)
         jac[:, i] = (_derived(p + step) - _derived(p - step)) / (2 * step[i])
     d_drift = 0.5 * np.abs(_derived(p_hi) - _derived(p_lo))
-    d_drift[0] = math.hypot(d_drift[0], rms)
     with np.errstate(invalid="ignore", over="ignore"):
-        d_var = np.diag(jac @ cov @ jac.T) + d_drift ** 2
+        d_fit = np.diag(jac @ cov @ jac.T)
+    d_weighing = np.array([rms, 0.0])
+    d_var = d_fit + d_drift ** 2 + d_weighing ** 2
     variances = np.concatenate([np.diag(cov_total), d_var])
     if not (np.all(np.isfinite(cov_total)) and np.all(np.isfinite(variances)) and np.all(variances > 0)):
         return "the weighings do not tell the drying curve's four parameters apart (a singular fit)"
-    d_std = np.sqrt(d_var)
-    out: dict = {k: float(v) for k, v in zip(PARAMS, p)}
-    out.update({f"{k}_std": float(math.sqrt(cov_total[i, i])) for i, k in enumerate(PARAMS)})
-    out.update({"critical_water_content": float(d[0]), "critical_water_content_std": float(d_std[0]),
-                "falling_rate_time_constant": float(d[1]), "falling_rate_time_constant_std": float(d_std[1]),
-                "rate": float(p[1] * grain_mass), "rate_std": float(math.sqrt(cov_total[1, 1]) * grain_mass),
-                "residual_rms": rms, "model": "constant rate, then falling rate",
-                "drift_std_components": {k: float(v) for k, v in zip(PARAMS, type_b)}})
+    out: dict = {"model": "constant rate, then falling rate", "residual_rms": rms}
+    parts = [(k, float(p[i]), math.sqrt(cov[i, i]), drift[i], weighing[i]) for i, k in enumerate(PARAMS)]
+    parts += [(k, float(d[i]), math.sqrt(d_fit[i]), d_drift[i], d_weighing[i])
+              for i, k in enumerate(("critical_water_content", "falling_rate_time_constant"))]
+    for key, value, fit_std, drift_part, weighing_part in parts:
+        out[key] = value
+        out[f"{key}_std"], out[f"{key}_budget"] = _budget(value, fit_std, drift_part, weighing_part, drift_std)
+    out["rate"] = float(p[1] * grain_mass)
+    out["rate_std"], out["rate_budget"] = _budget(out["rate"], math.sqrt(cov[1, 1]) * grain_mass,
+                                                  drift[1] * grain_mass, 0.0, drift_std)
     out["_curve"], out["_params"], out["_covariance"] = drying_curve, p, cov_total
     return out
+
+
+def _budget(value: float, fit_std: float, drift_part: float, weighing_part: float,
+            drift_std: float) -> tuple[float, list[dict]]:
+    """A drying-curve result's std and its GUM budget (analysis.budget): the fit's scatter
+    (type A), the balance's zero drift and the grains' one weighing (type B), each given as
+    its contribution in the result's units."""
+    comps = [component("drying-curve fit (the weighings' scatter)", "A", value, fit_std, 1.0, "scatter")]
+    if drift_part > 0 and drift_std > 0:
+        comps.append(component("balance zero drift (bench balance_drift_std, kg/s)", "B", 0.0, drift_std,
+                               drift_part / drift_std, "bench file [protocol] balance_drift_std"))
+    if weighing_part > 0:
+        comps.append(component("the grains' one weighing (a reading's scatter, in W)", "B", 0.0,
+                               weighing_part, 1.0, "scatter"))
+    return combine(comps)
 
 
 def _line_only(t, w, grain_mass: float, drift_std: float) -> dict:
@@ -187,15 +206,19 @@ def _line_only(t, w, grain_mass: float, drift_std: float) -> dict:
     with the same budget (type A from the line's fit; type B the balance's drift, a slope of
     drift_std / m_grains, and the grains' one weighing on W0); the kink, W_e and tau unknown."""
     (w0, rate), cov, rms = _line(t, w)
-    cov_total = cov + np.diag([rms ** 2, (drift_std / grain_mass) ** 2])
-    out: dict = {"initial_water_content": float(w0), "initial_water_content_std": float(math.sqrt(cov_total[0, 0])),
-                 "rate_water_content": float(rate), "rate_water_content_std": float(math.sqrt(cov_total[1, 1])),
-                 "rate": float(rate * grain_mass), "rate_std": float(math.sqrt(cov_total[1, 1]) * grain_mass),
-                 "residual_rms": rms, "model": "constant rate only",
-                 "drift_std_components": {"initial_water_content": 0.0,
-                                          "rate_water_content": float(drift_std / grain_mass)}}
+    drift = drift_std / grain_mass
+    out: dict = {"model": "constant rate only", "residual_rms": rms,
+                 "initial_water_content": float(w0), "rate_water_content": float(rate),
+                 "rate": float(rate * grain_mass)}
+    out["initial_water_content_std"], out["initial_water_content_budget"] = _budget(
+        float(w0), math.sqrt(cov[0, 0]), 0.0, rms, drift_std)
+    out["rate_water_content_std"], out["rate_water_content_budget"] = _budget(
+        float(rate), math.sqrt(cov[1, 1]), drift, 0.0, drift_std)
+    out["rate_std"], out["rate_budget"] = _budget(out["rate"], math.sqrt(cov[1, 1]) * grain_mass,
+                                                  drift * grain_mass, 0.0, drift_std)
     for k in ("critical_time", "critical_water_content", "equilibrium_water_content", "falling_rate_time_constant"):
         out[k] = out[f"{k}_std"] = None
+    cov_total = cov + np.diag([rms ** 2, drift ** 2])
     out["_curve"], out["_params"], out["_covariance"] = _constant_rate, np.array([w0, rate]), cov_total
     return out
 

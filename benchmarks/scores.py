@@ -129,6 +129,16 @@ SCORES: dict[str, list[Score]] = {
         Score(k, f"{k}_std", key(k)) for k in ("advancing_angle", "receding_angle", "hysteresis")
     ],
     "gripper-feeding": [Score("bond_number", "bond_number_std", key("bond_number"))],
+    "granular-evaporation": [
+        Score(f"evaporation.{k}", f"evaporation.{k}_std", lambda t, r, k=k: t["evaporation"][k]) for k in
+        ("rate", "rate_water_content", "critical_water_content", "equilibrium_water_content",
+         "falling_rate_time_constant")
+    ] + [
+        Score("evaporation.critical_time", "evaporation.critical_time_std",
+              lambda t, r: t["evaporation"]["critical_time"] - t["wetting_time"]),
+        Score("evaporation.initial_water_content", "evaporation.initial_water_content_std",
+              key("initial_water_content")),
+    ],
 }
 
 
@@ -156,18 +166,26 @@ LIGHT: dict[str, dict] = {
     # the column has settled well before 0.9 s in every drawn tube (same z as the default 1.5 s
     # over seeds 1-5), and its fit costs in proportion to the record
     "capillary-rise": {"max_duration": 0.9},
+    # a simulated day, weighed every 10 min and filmed every 20 (the world's drying is exact
+    # between samples: coarse sampling costs resolution only); tests/short_runs.py's run
+    "granular-evaporation": {"mass_interval": 600, "frame_interval": 1200},
 }
 
 
 def _get(d: dict, k: str | None):
-    return None if k is None else d.get(k)
+    """``d[k]``; a dotted key reaches into nested results (``evaporation.rate``)."""
+    if k is None:
+        return None
+    for part in k.split("."):
+        d = d.get(part) if isinstance(d, dict) else None
+    return d
 
 
 def score_run(protocol: str, result: dict, truth: dict) -> list[dict]:
     """The rows (protocol, result, index, value, truth, std, z) of one analysed run."""
     rows = []
     for s in SCORES.get(protocol, []):
-        value = result.get(s.result)
+        value = _get(result, s.result)
         if value is None:
             continue
         try:
@@ -175,7 +193,7 @@ def score_run(protocol: str, result: dict, truth: dict) -> list[dict]:
         except (KeyError, TypeError, IndexError):
             continue
         std = _get(result, s.std)
-        if s.std and std is None and f"{s.result}_resolution" in result:
+        if s.std and std is None and _get(result, f"{s.result}_resolution") is not None:
             std = None                       # a resolution alone is not a std: reported as missing
         values = value if isinstance(value, list) else [value]
         wants = want if isinstance(want, list) else [want] * len(values)
@@ -187,7 +205,7 @@ def score_run(protocol: str, result: dict, truth: dict) -> list[dict]:
             z = (v - w) / e if ok_std else math.nan
             rows.append({"protocol": protocol, "result": s.result + (f"[{i}]" if isinstance(value, list) else ""),
                          "value": float(v), "truth": float(w), "std": float(e) if ok_std else math.nan, "z": z,
-                         "budget": bool(result.get(f"{s.result}_budget"))})
+                         "budget": bool(_get(result, f"{s.result}_budget"))})
     return rows
 
 
