@@ -21,26 +21,54 @@ def _table(rows: list[tuple], head: tuple) -> str:
     return "\n".join(out + ["</table>"])
 
 
-def _result_rows(result: dict) -> list[tuple]:
-    units = result.get("units") or {}
+def _result_rows(result: dict, units: dict | None = None, prefix: str = "") -> list[tuple]:
+    """(quantity, value +- std) of every result: a nested result's under its dotted key
+    (``evaporation.rate``; its lists, a fitted law's model curve, are left to the figures),
+    each record of a list of records (a run's failures, cycles) on its own row
+    (``failures[1]``); budgets are their own section. Units by the key, a nested
+    result's by its own name."""
+    units = units if units is not None else (result.get("units") or {})
     rows = []
     for key, value in result.items():
-        if key == "units" or key.endswith("_std"):
+        if key == "units" or key.endswith("_std") or key.endswith("_budget"):
             continue
+        name = prefix + key
         std = result.get(f"{key}_std")
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            rows.append((key, format_value(value, units.get(key, ""),
-                                           std if isinstance(std, (int, float)) else None)))
+        if isinstance(value, dict):
+            rows += _result_rows(value, units, f"{name}.")
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            rows.append((name, format_value(value, units.get(key, ""),
+                                            std if isinstance(std, (int, float)) else None)))
         elif isinstance(value, list) and value and all(isinstance(x, (int, float)) or x is None for x in value):
+            if prefix:                   # a nested result's curves (a law's model heights) are figure data
+                continue
             # a list's stds beside it, point by point, when the results hold them
             stds = std if isinstance(std, list) and len(std) == len(value) else [None] * len(value)
             stds = [s if isinstance(s, (int, float)) and not isinstance(s, bool) else None for s in stds]
-            rows.append((key, ", ".join(format_value(x, units.get(key, ""), s)
-                                        for x, s in zip(value[:20], stds[:20]))
+            rows.append((name, ", ".join(format_value(x, units.get(key, ""), s)
+                                         for x, s in zip(value[:20], stds[:20]))
                          + (" ..." if len(value) > 20 else "")))
+        elif isinstance(value, list) and value and all(isinstance(x, dict) for x in value):
+            rows += [(f"{name}[{i}]", _record_text(item, units)) for i, item in enumerate(value[:20], 1)]
+            if len(value) > 20:
+                rows.append((f"{name}[21...]", f"{len(value) - 20} more"))
         elif isinstance(value, str):
-            rows.append((key, value))
+            rows.append((name, value))
     return rows
+
+
+def _record_text(item: dict, units: dict) -> str:
+    """One record of a list of records as 'key = value +- std unit; ...' (its numbers and text)."""
+    parts = []
+    for k, v in item.items():
+        if k.endswith("_std"):
+            continue
+        std = item.get(f"{k}_std")
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            parts.append(f"{k} = {format_value(v, units.get(k, ''), std if isinstance(std, (int, float)) else None)}")
+        elif isinstance(v, str):
+            parts.append(f"{k} = {v}")
+    return "; ".join(parts)
 
 
 BUDGET_HEAD = ("component", "type", "value", "std", "sensitivity", "contribution", "%", "source")

@@ -102,3 +102,19 @@ def test_the_pdf_carries_every_table_of_the_html_row_for_row(tmp_path, monkeypat
     for (title, rows), table in zip([f for f in fed if f[0] != "Uncertainty budgets"], plain):
         assert table[1:] == rows, title
     assert any("x" * 300 in c for _, rows in fed for r in rows for c in r)
+
+
+def test_the_results_table_shows_nested_results_and_each_record():
+    """granular-evaporation keeps its drying curve under ``evaporation`` and its failures as
+    records: the report's results table shows both (it showed only grain_mass and frames)."""
+    from capillab.daq.report import _result_rows
+
+    result = {"grain_mass": 0.2, "evaporation": {"rate": 1.888e-8, "rate_std": 2.0e-10,
+                                                 "laws": {"curve": [1.0, 2.0]}},
+              "failures": [{"time": 60600.0, "time_std": 346.0, "angle_before": 64.98}],
+              "rate_budget": [{"name": "fit", "std": 1.0}],
+              "units": {"grain_mass": "kg", "rate": "kg/s", "time": "s", "angle_before": "deg"}}
+    rows = dict(_result_rows(result))
+    assert rows["evaporation.rate"] == "18.88 +- 0.20 ug/s"
+    assert rows["failures[1]"] == "time = 16.833 +- 0.096 h; angle_before = 64.98 deg"
+    assert "evaporation.laws.curve" not in rows and "rate_budget" not in rows
