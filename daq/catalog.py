@@ -35,6 +35,7 @@ key. Times are ISO 8601 (``2026-12-01``, UTC when no offset is given).
 from __future__ import annotations
 
 import datetime as _dt
+import difflib
 import json
 import math
 import os
@@ -636,6 +637,10 @@ def _epoch(text: str, what: str) -> float:
     return t.timestamp()
 
 
+_KINDS = {"sample": "sample", "settings": "setting", "setting": "setting", "result": "result",
+          "results": "result"}
+
+
 def parse_where(where: str) -> list[tuple[str, str, str, str]]:
     """``[(kind, key, op, value)]``: kind ``run``, ``sample``, ``setting`` or ``result``."""
     out = []
@@ -648,16 +653,16 @@ def parse_where(where: str) -> list[tuple[str, str, str, str]]:
                               f"{' '.join(OPS)}; clauses joined by 'and')")
         field, op, value = m["field"], m["op"], m["value"].strip().strip("'\"")
         op = "=" if op == "==" else op
-        if "." in field:
-            head, key = field.split(".", 1)
-            kind = {"sample": "sample", "settings": "setting", "setting": "setting",
-                    "result": "result", "results": "result"}.get(head)
-            if kind is None:
-                raise ConfigError(f"--where: unknown field {field!r} (sample.KEY, settings.KEY, "
-                                  "result.KEY or a run column)")
+        head, _, rest = field.partition(".")
+        kind = _KINDS.get(head) if rest else None
+        if kind is not None:
+            key = rest
+        elif rest and (near := difflib.get_close_matches(head, _KINDS, n=1, cutoff=0.75)):
+            raise ConfigError(f"--where: unknown field {field!r}: did you mean {near[0]}.{rest}? "
+                              "(sample.KEY, settings.KEY, result.KEY, a run column or a result's key)")
         elif field in RUN_COLUMNS:
             kind, key = "run", field
-        else:
+        else:                            # a result, a nested one dotted: evaporation.rate
             kind, key = "result", field
         out.append((kind, key, op, value))
     return out
@@ -679,6 +684,7 @@ def record_of(path: str | Path) -> dict:
     import h5py
 
     from capillab.analysis.runfile import _read, open_run_file
+    from capillab.analysis.tables import flat_scalars, unit_of
 
     p = Path(path)
     with open_run_file(p, attrs_only=False) as (f, how):
@@ -699,7 +705,9 @@ def record_of(path: str | Path) -> dict:
     sample_units, settings_units = run.sample_units(), run.settings_units()
     given_units = (results or {}).get("units")
     res_units: dict = given_units if isinstance(given_units, dict) else {}
-    numeric = {k: v for k, v in (results or {}).items()
+    # a nested result (granular-evaporation's drying curve) under its dotted key, evaporation.rate
+    flat = flat_scalars(results or {})
+    numeric = {k: v for k, v in flat.items()
                if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)}
     uid = run.uid
     duration = run.attrs.get("duration")
@@ -720,7 +728,7 @@ def record_of(path: str | Path) -> dict:
         "sample": json.dumps(sample, default=str), "settings": json.dumps(settings, default=str),
         "results": json.dumps(numeric),
         "units": json.dumps({"sample": sample_units, "settings": settings_units,
-                             "results": {k: str(res_units.get(k, "")) for k in numeric}}),
+                             "results": {k: unit_of(k, res_units) for k in numeric}}),
         "indexed_at": time.time(),
     }
     values = []
@@ -728,10 +736,8 @@ def record_of(path: str | Path) -> dict:
         if isinstance(table, dict):
             for k, v in table.items():
                 values.append(_value(uid, kind, k, v, units.get(k, "")))
-    for k, v in (results or {}).items():
-        if k == "units":
-            continue
-        values.append(_value(uid, "result", k, v, str(res_units.get(k, ""))))
+    for k, v in flat.items():
+        values.append(_value(uid, "result", k, v, unit_of(k, res_units)))
     return {"run": row, "values": [v for v in values if v is not None]}
 
 

@@ -49,7 +49,7 @@ def _where(args) -> str:
 
 #: results shown in the table when the query names none: the first two each run has
 HEADLINE = ("pull_off_force_mean", "stiffness", "lateral_stiffness", "tau_d", "slope",
-            "equilibrium_height")
+            "equilibrium_height", "evaporation.rate")
 
 
 def cmd_query(args) -> int:

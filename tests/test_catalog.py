@@ -427,3 +427,32 @@ def test_table_lines_are_shown_as_printable_shows_them(text):
     from capillab.daq.runfile_cli import printable
 
     assert _safe(text) == printable(text)
+
+
+def test_nested_results_are_indexed_and_queried_by_their_dotted_key(tmp_path, capsys):
+    """granular-evaporation keeps its drying curve under ``evaporation``: the catalogue indexes
+    evaporation.rate (with its units, a nested result's keyed by its own name) and a query
+    names it bare or as result.evaporation.rate; a misspelt table is refused, not taken for a
+    result nobody has."""
+    d = tmp_path / "runs"
+    d.mkdir()
+    for name, rate in (("slow.h5", 1.2e-8), ("fast.h5", 1.9e-8)):
+        p = make_run(d / name)
+        with h5py.File(p, "r+") as f:
+            r = json.loads(f["results"].attrs["json"])
+            r["evaporation"] = {"rate": rate, "rate_std": 2e-10, "model": "constant rate only"}
+            r["units"] = dict(r.get("units") or {}) | {"rate": "kg/s"}
+            f["results"].attrs["json"] = json.dumps(r)
+    assert main(["catalog", "index", str(d)]) == 0
+    cat = Catalog(resolve_url(str(d)))
+    names = lambda answer: sorted(Path(p).name for p in answer.column("path"))  # noqa: E731
+    assert names(cat.query("evaporation.rate > 15 ug/s")) == ["fast.h5"]
+    assert names(cat.query("result.evaporation.rate < 15 ug/s")) == ["slow.h5"]
+    assert names(cat.query("evaporation.model = constant rate only")) == ["fast.h5", "slow.h5"]
+    assert "evaporation.rate_std" in cat.result_keys()
+    with pytest.raises(ConfigError, match="did you mean sample.liquid"):
+        cat.query("sampel.liquid = water")
+    cat.close()
+    capsys.readouterr()
+    assert main(["catalog", "query", "--db", str(d), "--where", "evaporation.rate > 15 ug/s"]) == 0
+    assert "evaporation.rate 19 ug/s" in capsys.readouterr().out
