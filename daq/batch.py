@@ -16,7 +16,10 @@ HEADLINE = ("pull_off_force_mean", "pull_off_force_std", "model_pull_off_force",
             "jurin_height", "static_angle", "acoustic_pressure", "wire_stiffness",
             "stiffness_z", "stiffness_x", "resonance", "damping_ratio", "sensitivity",
             "advancing_angle", "receding_angle", "hysteresis", "hanging_height_ratio",
-            "contact_angle")
+            "contact_angle",
+            # granular-evaporation: its drying curve, a nested result
+            "evaporation.rate", "evaporation.rate_std", "evaporation.critical_water_content",
+            "evaporation.equilibrium_water_content")
 
 
 def run_files(args: list[str]) -> list[Path]:
@@ -124,12 +127,15 @@ def headline(row: dict) -> dict:
     units = result.get("units")
     if not isinstance(units, dict):
         units = {}
+    from capillab.analysis.tables import flat_scalars, unit_of
+
+    flat = flat_scalars(result) if isinstance(result, dict) else {}
     shown = {}
     for key in HEADLINE:
-        v = result.get(key)
+        v = flat.get(key)
         if isinstance(v, (int, float)) and not isinstance(v, bool):
             out[key] = v if math.isfinite(v) else None
-            shown[key] = str(units.get(key, ""))
+            shown[key] = unit_of(key, units)
     out["units"] = shown
     return out
 

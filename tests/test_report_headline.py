@@ -118,3 +118,14 @@ def test_the_results_table_shows_nested_results_and_each_record():
     assert rows["evaporation.rate"] == "18.88 +- 0.20 ug/s"
     assert rows["failures[1]"] == "time = 16.833 +- 0.096 h; angle_before = 64.98 deg"
     assert "evaporation.laws.curve" not in rows and "rate_budget" not in rows
+
+
+def test_the_batch_table_heads_with_a_nested_result():
+    """`capillab analyze FILES --csv` shows granular-evaporation's drying rate (a nested
+    result) with its units, as it shows the other protocols' headline numbers."""
+    from capillab.daq.batch import headline
+
+    row = headline({"file": "/runs/g.h5", "protocol": "granular-evaporation", "status": "completed",
+                    "ok": True, "result": {"evaporation": {"rate": 1.888e-8, "rate_std": 2.0e-10},
+                                           "units": {"rate": "kg/s"}}})
+    assert row["evaporation.rate"] == 1.888e-8 and row["units"]["evaporation.rate_std"] == "kg/s"
