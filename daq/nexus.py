@@ -346,6 +346,17 @@ def _link(g: h5py.Group, name: str, target: str) -> None:
     g[name] = h5py.SoftLink(target)
 
 
+def _result_datasets(res: h5py.Group, prefix: str = "") -> list[str]:
+    """The paths (below ``/results``) of its datasets, a nested result's subgroup included."""
+    out = []
+    for name, obj in res.items():
+        if isinstance(obj, h5py.Dataset):
+            out.append(prefix + name)
+        elif isinstance(obj, h5py.Group):
+            out += _result_datasets(obj, f"{prefix}{name}/")
+    return out
+
+
 def _links(f: h5py.File, entry: h5py.Group) -> None:
     if "streams" in f and len(streams := h5.group(f, "streams")):
         g = entry.create_group("streams")
@@ -356,13 +367,16 @@ def _links(f: h5py.File, entry: h5py.Group) -> None:
         res = h5.group(f, "results")
         g = entry.create_group("results")
         g.attrs["NX_class"] = "NXcollection"
-        names = [n for n, ds in res.items() if isinstance(ds, h5py.Dataset)]
-        for name in names:
-            _link(g, nx_field_name(name, names), f"/results/{name}")
-        for name in names:
-            std, nx = f"{name}_std", nx_field_name(name, names)
-            if std in res and f"{nx}_errors" not in g \
-                    and h5.dataset(res, std).shape == h5.dataset(res, name).shape:
+        # a nested result (/results/evaporation/rate) as one field, its path's parts joined
+        paths = _result_datasets(res)
+        held = set(paths)
+        fields = {_safe("_".join(p.split("/"))): p for p in paths}
+        for name, path in fields.items():
+            _link(g, nx_field_name(name, fields), f"/results/{path}")
+        for name, path in fields.items():
+            std, nx = f"{path}_std", nx_field_name(name, fields)
+            if std in held and f"{nx}_errors" not in g \
+                    and h5.dataset(res, std).shape == h5.dataset(res, path).shape:
                 _link(g, f"{nx}_errors", f"/results/{std}")
     if "analyses" in f:
         for vname, v in h5.group(f, "analyses").items():

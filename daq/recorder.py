@@ -438,15 +438,20 @@ def _create_images(f: h5py.File, images: dict[str, tuple[int, int]]) -> None:
 
 
 def write_results(f: h5py.File, results: dict) -> None:
-    """``results/``: every key as an attribute (JSON for lists), arrays as datasets, and the
-    whole object as JSON text in ``results.attrs['json']``."""
+    """``results/``: every key as an attribute (JSON for lists), arrays as datasets, a nested
+    result (granular-evaporation's ``evaporation``) as a subgroup the same way, and the whole
+    object as JSON text in ``results.attrs['json']``."""
     if "results" in f:
         del f["results"]
     g = f.create_group("results")       # plain HDF5 group; /entry/results links to it (NeXus)
     g.attrs["json"] = json.dumps(results, default=float)
     units = results.get("units")
-    if not isinstance(units, dict):
-        units = {}
+    _write_result_items(g, results, units if isinstance(units, dict) else {})
+
+
+def _write_result_items(g: h5py.Group, results: dict, units: dict) -> None:
+    """Each result of ``results`` into ``g`` (numbers and numeric lists as datasets with their
+    units, a nested result's by its own name); a nested dict of results as a subgroup."""
     for key, value in results.items():
         numeric = isinstance(value, (int, float)) and not isinstance(value, bool)
         if numeric or (isinstance(value, (list, tuple)) and value and all(
@@ -457,6 +462,8 @@ def write_results(f: h5py.File, results: dict) -> None:
                 g.attrs[key] = value          # format 1.0 readers found scalars here
         elif isinstance(value, (str, bool)):
             g.attrs[key] = value
+        elif isinstance(value, dict) and key != "units" and value and "/" not in key:
+            _write_result_items(g.create_group(key), value, units)
         else:
             g.attrs[key] = json.dumps(value, default=float)
 
