@@ -167,32 +167,42 @@ class PtyServer(_Server):
         self.master = -1
 
     def _run(self) -> None:
+        # the master is this thread's: it closes it on its way out, so no other thread closes a
+        # descriptor this one may still select on (its number could be another file's by then)
+        try:
+            self._answer()
+        finally:
+            if self.master != -1:
+                with contextlib.suppress(OSError):
+                    os.close(self.master)
+                self.master = -1
+
+    def _answer(self) -> None:
         pending = bytearray()
         while not self._stop.is_set():
-            r, _, _ = select.select([self.master], [], [], self.poll)
-            if r:
-                try:
+            try:
+                r, _, _ = select.select([self.master], [], [], self.poll)
+                if r:
                     data = os.read(self.master, 65536)
-                except OSError:
-                    return
-                if not self._serve(data, lambda out: os.write(self.master, out), self._hang_up, pending):
-                    if self.master != -1:
-                        self._stall()
-                    return
-            out = self._unprompted()
-            if out and self.master != -1:
-                try:
+                    if not self._serve(data, lambda out: os.write(self.master, out), self._hang_up, pending):
+                        if self.master != -1:
+                            self._stall()
+                        return
+                out = self._unprompted()
+                if out and self.master != -1:
                     os.write(self.master, out)
-                except OSError:
-                    return
+            except OSError:          # the client side is gone (EIO), or the line was hung up
+                return
 
     def stop(self) -> None:
         super().stop()
-        for fd in (self.master, self.slave):
-            if fd == -1:
-                continue
-            with contextlib.suppress(OSError):
-                os.close(fd)
+        with contextlib.suppress(OSError):
+            os.close(self.slave)
+        self.slave = -1
+        if self.thread is not None and self.thread.is_alive():
+            # a write blocked on a full line: the slave closed above ends it; the thread closes
+            # the master itself as it leaves
+            self.thread.join(timeout=2)
 
 
 class TcpServer(_Server):

@@ -18,6 +18,17 @@ from pipython.pidevice.interfaces.piserial import PISerial  # noqa: E402
 from pipython.pidevice.interfaces.pisocket import PISocket  # noqa: E402
 
 
+class OnceClosedSocket(PISocket):
+    """PIPython's socket gateway, closed once: its GCSDevice closes the gateway on leaving the
+    with-block and again when it is collected (``GCSDevice.__del__``, pipython 2.13), and the
+    second ``shutdown`` of the closed socket raises EBADF inside ``__del__``, where pytest
+    reports it against whichever test the collection happens in."""
+
+    def close(self):
+        if self.connected:
+            super().close()
+
+
 def _wait(dev, axis, timeout=5.0):
     end = time.monotonic() + timeout
     while not dev.qONT(axis)[axis]:
@@ -37,7 +48,7 @@ def gcs2(request, world):
     else:
         sim = PIGCSSim(world, world.fine, "E-709")
     server = TcpServer(sim)
-    with GCSDevice(gateway=PISocket(server.host, server.port)) as dev:   # the with-block unregisters it
+    with GCSDevice(gateway=OnceClosedSocket(server.host, server.port)) as dev:   # the with-block unregisters it
         yield dev, sim
     server.stop()
 
@@ -231,7 +242,7 @@ def e816(request):
     sim = PIE816Sim(settle=0.002)
     if request.param == "tcp":
         server = TcpServer(sim)
-        gateway = PISocket(server.host, server.port)
+        gateway = OnceClosedSocket(server.host, server.port)
     else:
         server = PtyServer(sim)
         gateway = PISerial(server.path, 115200)
