@@ -412,7 +412,7 @@ def export(run: Run, out_dir: str | Path, fmt: str = "csv", netcdf_engine: str |
         ds = to_netcdf_dataset(run)
         # text as character arrays (CF 1.8, section 2.2): readers and checkers that know no
         # variable-length strings (the CF checker, netCDF-3 era tools) read them too
-        enc = {n: {"dtype": "S1"} for n in ("event_kind", "event_detail", "event_units")}
+        enc = {n: {"dtype": "S1"} for n, v in ds.variables.items() if v.dtype == object}
         engine = netcdf_engine or netcdf_writer()
         ds.to_netcdf(p, engine=engine, encoding=enc, **({"invalid_netcdf": False} if engine == "h5netcdf" else {}))
         return [p]
