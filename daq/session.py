@@ -199,7 +199,9 @@ def execute(prepared: Prepared, operator: Operator | None = None, listeners=(),
         metadata = {
             "operator": req.operator_name, "sample": prepared.bench.sample, "settings": prepared.settings,
             "protocol_config": json.dumps(prepared.settings, default=float),
-            "bench_config": prepared.bench_text, "simulated": bool(req.sim),
+            # a served simulated bench (`capillab sim serve`) says so in its own [bench] table:
+            # its run is as simulated as an in-process one, only on the wall clock
+            "bench_config": prepared.bench_text, "simulated": bool(req.sim or prepared.bench.simulated),
             "settings_units": {k: spec.unit for k, spec in proto_cls.SETTINGS.items()
                                if k in prepared.settings and spec.unit},
         }

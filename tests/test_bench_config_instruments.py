@@ -62,3 +62,22 @@ def test_folder_camera_and_ni_through_the_bench_config(tmp_path):
         pytest.skip("an NI-DAQmx device is present")
     with pytest.raises(ConfigError, match="channels"):
         Instruments({"instruments": {"ai": {"driver": "nidaq"}}})
+
+
+def test_a_run_on_a_served_simulated_bench_is_recorded_as_simulated(tmp_path):
+    """The bench file `capillab sim serve` prints says `[bench] simulated = true`: a run on it
+    is a simulated run in its file and in the catalogue, not a measurement."""
+    from capillab.analysis.runfile import read_run
+    from capillab.daq.session import RunRequest, run_session
+    from capillab.simulators.bench import SimulatedBench
+
+    bench = SimulatedBench.start("camera")
+    try:
+        path = tmp_path / "camera.toml"
+        path.write_text(bench.toml)
+        out = run_session(RunRequest("calibrate-camera", bench_file=str(path), out_dir=str(tmp_path),
+                                     assume_yes=True, overrides={"frames": 2}))
+    finally:
+        bench.stop()
+    assert out.status == "completed", out.reason
+    assert read_run(out.run_file, attrs_only=True).meta("simulated") is True
