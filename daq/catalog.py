@@ -285,12 +285,15 @@ class Catalog:
         if not records:
             return
         r, v = self.runs.c, self.values.c
+        # copies of one run (same uid, several paths) in one batch: one run row, every path
+        files = [rec["file"] for rec in records if rec.get("file")]
+        records = list({rec["run"]["uid"]: rec for rec in records}.values())
         with self.engine.begin() as cx:
             uids = [rec["run"]["uid"] for rec in records]
             for chunk in _chunks(uids):
                 cx.execute(delete(self.values).where(v.run.in_(select(r.id).where(r.uid.in_(chunk)))))
                 cx.execute(delete(self.runs).where(r.uid.in_(chunk)))
-            paths = [rec["file"]["path"] for rec in records if rec.get("file")]
+            paths = [f["path"] for f in files]
             for chunk in _chunks(paths):
                 cx.execute(delete(self.files).where(self.files.c.path.in_(chunk)))
             text_id = self._text_ids(cx, [rec["run"][k] for rec in records
@@ -303,7 +306,6 @@ class Catalog:
                     for rec in records for val in rec["values"]]
             if vals:
                 cx.execute(insert(self.values), vals)
-            files = [rec["file"] for rec in records if rec.get("file")]
             if files:
                 cx.execute(insert(self.files), files)
             self._refresh_paths(cx, uids)

@@ -172,6 +172,18 @@ def test_a_moved_or_copied_file_is_found_by_its_uid(runs, tmp_path, capsys):
     cat.close()
     assert main(["catalog", "find", str(uuid.uuid4()), "--db", db]) == 1
     capsys.readouterr()
+    # two copies of one run met in one index call: one run, both paths (it failed on the
+    # catalogue's unique uid)
+    fresh = tmp_path / "copies"
+    fresh.mkdir()
+    shutil.copy(d / "a.h5", fresh / "x.h5")
+    shutil.copy(d / "a.h5", fresh / "y.h5")
+    assert main(["catalog", "index", str(fresh)]) == 0
+    assert "2 indexed" in capsys.readouterr().out
+    cat = Catalog(resolve_url(str(fresh)))
+    (a,) = cat.records("")
+    assert a["uid"] == uid and [Path(p).name for p in a["paths"]] == ["x.h5", "y.h5"]
+    cat.close()
 
 
 # --- many runs ------------------------------------------------------------------------------------
