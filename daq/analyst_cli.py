@@ -7,8 +7,10 @@ from .errors import ConfigError
 
 
 def cmd_report(args) -> int:
+    from .disk import check_folder
     from .report import write_report
 
+    check_folder(args.out, "reports")
     code = 0
     for path in args.runs:
         try:
@@ -22,8 +24,10 @@ def cmd_report(args) -> int:
 def cmd_export(args) -> int:
     from capillab.analysis.tables import export
 
+    from .disk import check_folder
     from .runfile_cli import _open_run
 
+    check_folder(args.out, "exported tables")
     code = 0
     for path in args.runs:
         try:

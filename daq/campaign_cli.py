@@ -29,6 +29,10 @@ def cmd_campaign(args) -> int:
     from .campaign import CampaignOptions, exit_code, load_design, print_row, run_campaign
 
     design = load_design(args.design)
+    if args.out and not args.plan:
+        from .disk import check_folder
+
+        check_folder(args.out, "a campaign's runs")
     opts = CampaignOptions(out_dir=args.out, sim=args.sim, bench_file=args.bench, seed=args.seed,
                            operator_name=args.operator, assume_yes=args.yes)
     if args.plan:

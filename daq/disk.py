@@ -95,12 +95,12 @@ class Reserve:
             os.unlink(self.path)
 
 
-def check_out(out_dir: str | Path, estimate: int, margin: float = MARGIN) -> None:
-    """``--out``: a folder (or makeable), writable, with ``margin`` x ``estimate`` bytes free;
-    else a ConfigError naming it (exit 2)."""
+def check_folder(out_dir: str | Path, holds: str = "run files") -> Path:
+    """``--out``: a folder (or one that can be made) where a file can be written; else a
+    ConfigError naming it (exit 2). Returns the nearest folder that exists."""
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: is an existing file, not a folder for run files")
+        raise ConfigError(f"--out {out}: is an existing file, not a folder for {holds}")
     base = _existing(out)
     if not base.is_dir():
         raise ConfigError(f"--out {out}: {base} is a file, not a folder")
@@ -109,6 +109,14 @@ def check_out(out_dir: str | Path, estimate: int, margin: float = MARGIN) -> Non
             pass
     except OSError as exc:
         raise ConfigError(f"--out {out}: not writable ({exc.strerror or exc})") from None
+    return base
+
+
+def check_out(out_dir: str | Path, estimate: int, margin: float = MARGIN) -> None:
+    """``--out``: a folder (or makeable), writable, with ``margin`` x ``estimate`` bytes free;
+    else a ConfigError naming it (exit 2)."""
+    out = Path(out_dir)
+    base = check_folder(out)
     free = shutil.disk_usage(base).free
     need = int(margin * estimate) + HEADROOM
     if free < need and not estimate:     # checked before the plan (and its size) is known

@@ -147,3 +147,17 @@ def test_nexus_default_plot_opens_in_silx(run_file):
         assert nx.signal_name == "force (N)" and nx.axes_names == ["stage_position (m)"]
         assert nx.signal.shape == nx.axes[0].shape == f["streams/force/value"].shape
         assert silx_nxdata.is_valid_nxdata(f["streams/force"])
+
+
+@pytest.mark.parametrize("command", [["report"], ["report", "--format", "pdf"], ["export"],
+                                     ["export", "--format", "netcdf"]])
+def test_out_that_is_a_file_is_refused_naming_it(run_file, tmp_path, capsys, command):
+    """--out naming an existing file: one line naming --out, exit 2, before any work (it was
+    'FileExistsError: [Errno 17]', exit 1)."""
+    from capillab.daq.cli import main
+
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    assert main([command[0], str(run_file), *command[1:], "--out", str(afile)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--out" in err[0] and "existing file" in err[0]
