@@ -95,7 +95,8 @@ def results_table(results: dict) -> list[dict]:
 
 def flat_scalars(results: dict) -> dict:
     """Every scalar result (number, text or None), a nested result's under its dotted key
-    (``evaporation.rate``, ``laws.static.theta_s``); ``units`` left out."""
+    (``evaporation.rate``, ``laws.static.theta_s``), a list of texts (``flags``) as one text
+    joined by "; "; ``units`` left out."""
     out: dict = {}
 
     def walk(prefix: str, d: dict) -> None:
@@ -106,17 +107,37 @@ def flat_scalars(results: dict) -> dict:
                     walk(f"{key}.", v)
             elif v is None or isinstance(v, (int, float, str)):
                 out[key] = v
+            elif isinstance(v, list) and v and all(isinstance(x, str) for x in v):
+                out[key] = "; ".join(v)
     walk("", results)
     return out
 
 
+def _record(x) -> bool:
+    return isinstance(x, dict) and bool(x) and all(v is None or isinstance(v, (int, float, str))
+                                                   for v in x.values())
+
+
 def item_tables(results: dict) -> dict[str, list[dict]]:
     """Each result that is a list of records (dicts of numbers, text or None: an uncertainty
-    budget's components, a run's failures or cycles) as a table, a row per item."""
-    def record(x) -> bool:
-        return isinstance(x, dict) and bool(x) and all(v is None or isinstance(v, (int, float, str))
-                                                       for v in x.values())
-    return {k: v for k, v in results.items() if isinstance(v, list) and v and all(record(x) for x in v)}
+    budget's components, a run's failures or cycles) as a table, a row per item; a nested
+    result's under its dotted key (``evaporation.rate_budget``); a list of such lists (a
+    budget per cycle) as one table whose ``list_index`` says which list a row is from."""
+    out: dict[str, list[dict]] = {}
+
+    def walk(prefix: str, d: dict) -> None:
+        for k, v in d.items():
+            key = f"{prefix}{k}"
+            if isinstance(v, dict):
+                if key != "units":
+                    walk(f"{key}.", v)
+            elif isinstance(v, list) and v and all(_record(x) for x in v):
+                out[key] = v
+            elif isinstance(v, list) and v and all(isinstance(x, list) and all(_record(y) for y in x) for x in v) \
+                    and any(v):
+                out[key] = [{"list_index": i, **rec} for i, recs in enumerate(v) for rec in recs]
+    walk("", results)
+    return out
 
 
 def unit_of(key: str, units: dict) -> str:
@@ -126,6 +147,21 @@ def unit_of(key: str, units: dict) -> str:
         if units.get(k):
             return str(units[k])
     return unit_of(key[:-4], units) if key.endswith("_std") else ""
+
+
+def column_unit(table: str, column: str, units: dict) -> str | None:
+    """The units of a column of a result's table (:func:`item_tables`). In an uncertainty
+    budget (``X_budget``, analysis.budget) a contribution is in X's units and its share in
+    percent; its inputs' values and stds each have their own input's units (None: no one unit
+    for the column). Elsewhere a column's units are its key's."""
+    if table.endswith("_budget"):
+        if column == "contribution":
+            return unit_of(table[: -len("_budget")], units)
+        if column == "percent":
+            return "percent"
+        if column in ("value", "std", "sensitivity"):
+            return None
+    return unit_of(column, units)
 
 
 def _label(key: str, units: dict) -> str:
@@ -257,8 +293,11 @@ def to_netcdf_dataset(run: Run):
         for column in dict.fromkeys(c for r in rows for c in r):
             cells = [r.get(column) for r in rows]
             dim = _nc_name(f"{table}_item")
-            attrs = _cf_attrs(unit_of(column, units), f"result {table}, each item's {column}")
+            unit = column_unit(table, column, units)
+            attrs = _cf_attrs(unit or "", f"result {table}, each item's {column}")
             if all(_numbers(c) or c is None for c in cells):
+                if unit is None:          # each row in its own input's units: no one CF unit
+                    continue
                 data[_nc_name(f"{table}.{column}")] = (
                     dim, np.array([np.nan if c is None else c for c in cells], float), attrs)
             else:
@@ -286,8 +325,9 @@ def to_netcdf_dataset(run: Run):
     for key, value in (sample.items() if isinstance(sample, dict) else ()):
         if isinstance(value, str):
             attrs[f"sample_{key}"] = value
-    if isinstance(results.get("status"), str):
-        attrs["result_status"] = results["status"]
+    for key, value in flat_scalars(results).items():
+        if isinstance(value, str):     # texts (a status, a model's name, the flags) as attributes
+            attrs[_nc_name(key)] = value
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
@@ -342,7 +382,7 @@ def _tidy(run: Run):
         for i, item in enumerate(items):
             # an item's text (a budget component's name, type and source) goes with its numbers
             text = "; ".join(f"{k}={v}" for k, v in item.items() if isinstance(v, str))
-            rows += [("result", f"{table}.{k}", math.nan, float(v), unit_of(k, units), i, text)
+            rows += [("result", f"{table}.{k}", math.nan, float(v), column_unit(table, k, units) or "", i, text)
                      for k, v in item.items() if _numbers(v)]
     if rows:
         parts.append(pd.DataFrame(rows, columns=["kind", "name", "time", "value", "units", "cycle",
@@ -364,11 +404,11 @@ def _export_item_tables(run: Run, prefix: Path, fmt: str, meta: dict) -> list[Pa
         df = pd.DataFrame(items)
         df.insert(0, "item", range(len(df)))
         p = prefix.with_name(f"{prefix.name}.{table}.{'csv' if fmt == 'csv' else 'parquet'}")
+        unit = {c: column_unit(table, c, units) or "" for c in df.columns if c != "item"}
         if fmt == "csv":
-            df.rename(columns={c: _label(c, units) for c in df.columns if c != "item"}).to_csv(p, index=False)
+            df.rename(columns={c: f"{c} ({u})" if u else c for c, u in unit.items()}).to_csv(p, index=False)
         else:
-            _write_parquet(df, p, {c: unit_of(c, units) for c in df.columns if c != "item"},
-                           meta | {"table": f"results.{table}"})
+            _write_parquet(df, p, unit, meta | {"table": f"results.{table}"})
         written.append(p)
     return written
 

@@ -54,6 +54,8 @@ def _result_rows(result: dict, units: dict | None = None, prefix: str = "") -> l
                 rows.append((f"{name}[21...]", f"{len(value) - 20} more"))
         elif isinstance(value, str):
             rows.append((name, value))
+        elif isinstance(value, list) and value and all(isinstance(x, str) for x in value):
+            rows.append((name, "; ".join(value)))      # the flags, the inputs per cycle
     return rows
 
 

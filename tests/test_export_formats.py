@@ -125,7 +125,12 @@ def nested(run):
 
     results = dict(run.results) | {
         "evaporation": {"rate": 1.7e-8, "rate_std": 2e-10, "critical_time": None,
+                        "rate_budget": [{"name": "fit", "type": "A", "value": 1.7e-8, "std": 2e-10,
+                                         "sensitivity": 1.0, "contribution": 2e-10, "percent": 100.0}],
                         "laws": {"hoffman-voinov-tanner": {"theta_s": 24.5}}},
+        "flags": ["the falling-rate period is not resolved", "2 frames refused"],
+        "volume_budget": [[{"name": "pixel size", "contribution": 1e-12}],
+                          [{"name": "pixel size", "contribution": 2e-12}]],
         "failures": [{"time": 54900.0, "time_std": 173.2, "angle_before": 65.0},
                      {"time": 61500.0, "time_std": 173.3, "angle_before": 49.7}],
         "rate_budget": [{"name": "balance drift", "type": "B", "std": 1e-10},
@@ -147,7 +152,14 @@ def test_nested_results_and_lists_of_records_reach_every_format(nested, tmp_path
     assert list(failures.columns) == ["item", "time (s since wetting)", "time_std (s since wetting)",
                                       "angle_before (deg)"]
     assert list(failures["time (s since wetting)"]) == [54900.0, 61500.0]
-    assert {p.name for p in files} >= {"p.results.failures.csv", "p.results.rate_budget.csv"}
+    assert {p.name for p in files} >= {"p.results.failures.csv", "p.results.rate_budget.csv",
+                                       "p.results.evaporation.rate_budget.csv", "p.results.volume_budget.csv"}
+    assert row["flags"] == "the falling-rate period is not resolved; 2 frames refused"
+    nested_budget = pd.read_csv(tmp_path / "csv" / "p.results.evaporation.rate_budget.csv")
+    assert "contribution (kg/s)" in nested_budget.columns and "percent (percent)" in nested_budget.columns
+    assert "value" in nested_budget.columns                      # each input in its own units
+    per_cycle = pd.read_csv(tmp_path / "csv" / "p.results.volume_budget.csv")
+    assert list(per_cycle["list_index"]) == [0, 1]
 
     tidy = tables._tidy(nested)
     budget = tidy[tidy["name"] == "rate_budget.std"]
@@ -165,6 +177,9 @@ def test_nested_results_and_lists_of_records_reach_every_format(nested, tmp_path
         assert ds["result_failures_time"].values.tolist() == [54900.0, 61500.0]
         assert ds["result_failures_time"].attrs["units"] == "s"          # a duration, not a CF time
         assert [str(x) for x in ds["result_rate_budget_name"].values] == ["balance drift", "fit"]
+        assert ds["result_evaporation_rate_budget_contribution"].attrs["units"] == "kg/s"
+        assert "result_evaporation_rate_budget_value" not in ds        # no one unit for it
+        assert ds.attrs["result_flags"] == "the falling-rate period is not resolved; 2 frames refused"
 
     pytest.importorskip("pyarrow")
     tables.export(nested, tmp_path / "pq", "parquet")

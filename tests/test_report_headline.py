@@ -113,8 +113,10 @@ def test_the_results_table_shows_nested_results_and_each_record():
                                                  "laws": {"curve": [1.0, 2.0]}},
               "failures": [{"time": 60600.0, "time_std": 346.0, "angle_before": 64.98}],
               "rate_budget": [{"name": "fit", "std": 1.0}],
+              "flags": ["the falling-rate period is not resolved", "2 frames refused"],
               "units": {"grain_mass": "kg", "rate": "kg/s", "time": "s", "angle_before": "deg"}}
     rows = dict(_result_rows(result))
+    assert rows["flags"] == "the falling-rate period is not resolved; 2 frames refused"
     assert rows["evaporation.rate"] == "18.88 +- 0.20 ug/s"
     assert rows["failures[1]"] == "time = 16.833 +- 0.096 h; angle_before = 64.98 deg"
     assert "evaporation.laws.curve" not in rows and "rate_budget" not in rows
