@@ -217,6 +217,9 @@ def cf_units(units: str) -> str:
     if u in ("", "-") or u.startswith("fraction"):
         return "1"
     u = re.sub(r"\s+per unit\b.*$", "", u)
+    # "kg water / kg grains" is a ratio of one unit: dimensionless (UDUNITS would read "water"
+    # and "grains" as units of their own)
+    u = re.sub(r"^(\S+) [A-Za-z ]+ / \1 [A-Za-z ]+$", "1", u)
     # "s since wetting" is a duration in s: "since" a date (CF's time units) only before a digit
     u = re.sub(r"\s+since\s+(?!\d).*$", "", u)
     u = re.sub(r"\bdeg\b", "degree", u)

@@ -111,7 +111,8 @@ def test_units_become_udunits():
     """capillab's units text as the CF conventions' UDUNITS-2 units (cf-units parses them)."""
     cf_units = pytest.importorskip("cf_units")
     cases = {"": "1", "deg": "degree", "fraction of saturation (0-1)": "1", "m/px": "m",
-             "N per unit RH": "N", "N s/m": "N s/m", "m^3": "m^3", "deg/s": "degree/s"}
+             "N per unit RH": "N", "N s/m": "N s/m", "m^3": "m^3", "deg/s": "degree/s",
+             "kg water / kg grains": "1", "s since wetting": "s", "percent": "percent"}
     for text, want in cases.items():
         assert tables.cf_units(text) == want, text
         cf_units.Unit(want)
