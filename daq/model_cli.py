@@ -683,11 +683,34 @@ def _cell(value, unit: str) -> str:
     return f"{format_number(value)} {unit}".rstrip()
 
 
+def _grid_text(result: dict, grid: str, units: dict) -> str:
+    """A map (``lateral-map``'s tau_d over alpha x mass ratio): one row per value of the first
+    axis (the list as long as the grid), one column per value of the second (as long as a row)."""
+    values = result[grid]
+    units = {k: u for k, u in units.items() if u not in ("", "1")}     # dimensionless: no unit shown
+    axes = [k for k in result if k not in ("units", grid) and isinstance(result[k], list)]
+    rows_axis = next((k for k in axes if len(result[k]) == len(values)), None)
+    cols_axis = next((k for k in axes if k != rows_axis and len(result[k]) == len(values[0])), None)
+    head = [f"{grid} ({units.get(grid, '')})".replace(" ()", ""),
+            f"{rows_axis} down, {cols_axis} across" if rows_axis and cols_axis else ""]
+    cols = [_cell(c, units.get(cols_axis, "")) for c in result[cols_axis]] if cols_axis else []
+    body = [[_cell(result[rows_axis][i], units.get(rows_axis, "")) if rows_axis else str(i),
+             *(_cell(v, "") for v in row)] for i, row in enumerate(values)]
+    table = [["", *cols], *body]
+    widths = [max(len(r[j]) for r in table if j < len(r)) for j in range(max(len(r) for r in table))]
+    lines = [" ".join(h for h in head if h)]
+    lines += ["  ".join(f"{c:>{w}}" for c, w in zip(r, widths)) for r in table]
+    return "\n".join(lines)
+
+
 def _result_text(result: dict) -> str:
     """A model's result: ``key: value`` lines for one point; a sweep (lists) as a table with
     one column per quantity and one row per point."""
     units = result.get("units", {})
     keys = [k for k in result if k != "units"]
+    grids = [k for k in keys if isinstance(result[k], list) and result[k] and isinstance(result[k][0], list)]
+    if grids:
+        return _grid_text(result, grids[0], units)
     sweep = [k for k in keys if isinstance(result[k], list)]
     if not sweep:
         return "\n".join(f"{k:>22}: {_cell(result[k], units.get(k, ''))}" for k in keys)

@@ -145,6 +145,13 @@ def test_model_lateral_damping_and_map(tmp_path):
     r = json.loads(out)
     assert len(r["tau_d"]) == 16 and len(r["tau_d"][0]) == 14
     assert png.read_bytes()[:4] == b"\x89PNG"
+    # without --json, the map as a table: a row per alpha, a column per mass ratio (it failed
+    # with "float() argument must be ... not 'list'" after writing the PNG)
+    code, out, err = run_cli("model", "lateral-map", "--alpha", "40:4000:3", "--mass-ratio", "400:1000:2")
+    lines = out.strip().splitlines()
+    assert code == 0, err
+    assert lines[0] == "tau_d alpha down, mass_ratio across" and len(lines) == 1 + 1 + 3
+    assert lines[1].split() == ["400", "1000"] and lines[2].split()[0] == "40"
 
 
 def test_model_kelvin_voigt_and_lateral_stiffness():
