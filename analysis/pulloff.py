@@ -312,7 +312,8 @@ def analyze_run(run: Run) -> dict:
     forces = np.array(result["pull_off_force"])
     if len(forces):
         result["pull_off_force_mean"] = float(forces.mean())
-        result["pull_off_force_std"] = float(forces.std(ddof=1)) if len(forces) > 1 else 0.0
+        # the scatter between cycles: one cycle has none to show (None, not a zero std)
+        result["pull_off_force_std"] = float(forces.std(ddof=1)) if len(forces) > 1 else None
     result["units"] = {**result.get("units", {}), "pull_off_force": "N", "rupture_distance": "m",
                        "pull_off_separation": "m", "contact_position": "m", "model_pull_off_force": "N",
                        "rupture_distance_std": "m", "pull_off_force_cycle_std": "N",

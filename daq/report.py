@@ -34,6 +34,8 @@ def _result_rows(result: dict, units: dict | None = None, prefix: str = "") -> l
             continue
         name = prefix + key
         std = result.get(f"{key}_std")
+        if isinstance(value, list) and not (isinstance(std, list) and len(std) == len(value)):
+            std = result.get(f"{key}_cycle_std", std)     # pull-off: each cycle's own std
         if isinstance(value, dict):
             rows += _result_rows(value, units, f"{name}.")
         elif isinstance(value, (int, float)) and not isinstance(value, bool):

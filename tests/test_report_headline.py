@@ -120,6 +120,10 @@ def test_the_results_table_shows_nested_results_and_each_record():
     assert rows["evaporation.rate"] == "18.88 +- 0.20 ug/s"
     assert rows["failures[1]"] == "time = 16.833 +- 0.096 h; angle_before = 64.98 deg"
     assert "evaporation.laws.curve" not in rows and "rate_budget" not in rows
+    # pull-off keeps each cycle's std beside the list under _cycle_std (its _std is the scatter)
+    rows = dict(_result_rows({"pull_off_force": [2.93e-4, 2.96e-4], "pull_off_force_std": 2.1e-6,
+                              "pull_off_force_cycle_std": [9.0e-6, 9.1e-6], "units": {"pull_off_force": "N"}}))
+    assert rows["pull_off_force"] == "293.0 +- 9.0 uN, 296.0 +- 9.1 uN"
 
 
 def test_the_batch_table_heads_with_a_nested_result():
