@@ -13,6 +13,7 @@ def cmd_check(args) -> int:
     raw, _text, sim = open_bench(sim=args.sim, bench_file=args.bench)
     try:
         bench = check_bench(raw)
+        _check_protocol_keys(bench.protocol)
         if not args.connect:
             out = {"bench": args.bench or f"simulated {args.sim}", "valid": True,
                    "instruments": {n: {"driver": s.name, "capabilities": [c.__name__ for c in s.capabilities]}
@@ -43,6 +44,28 @@ def cmd_check(args) -> int:
             if e["error"]:
                 print(f"{'':<16} error: {e['error']}")
     return 0 if all(e["ok"] for e in report["instruments"].values()) else 1
+
+
+def _check_protocol_keys(table: dict) -> None:
+    """A ``[protocol]`` key is a setting of some protocol: a misspelt one (``approach_limt``)
+    is refused here, as ``run`` would refuse it, not passed as valid. ConfigError listing them."""
+    if not table:
+        return
+    import difflib
+
+    import capillab.protocols as protocols
+
+    known = sorted({k for name in protocols.PROTOCOLS for k in protocols.load(name).SETTINGS})
+    problems = []
+    for key in table:
+        if key not in known:
+            near = difflib.get_close_matches(key, known, n=1)
+            problems.append(f"protocol.{key}: not a setting of any protocol"
+                            + (f" (did you mean {near[0]}?)" if near else " ('capillab protocols NAME' lists them)"))
+    if problems:
+        from .errors import ConfigError
+
+        raise ConfigError(*problems)
 
 
 def add_parser(sub) -> None:

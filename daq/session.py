@@ -144,7 +144,8 @@ def prepare(request: RunRequest) -> Prepared:
         raw = {**raw, "sample": {**(raw.get("sample") or {}), **request.sample}}
     try:
         bench = check_bench(raw)
-        settings = resolve_settings(proto_cls.SETTINGS, bench.protocol, file_settings, request.overrides)
+        settings = resolve_settings(proto_cls.SETTINGS, bench.protocol, file_settings, request.overrides,
+                                    names=("protocol", "settings", "settings"))
         rated = rated_problems(proto_cls.SETTINGS, settings, {**proto_cls.ROLES, **proto_cls.OPTIONAL_ROLES},
                                bench.rating)
         if rated:

@@ -206,17 +206,21 @@ def _problems(lines: list[str]) -> ConfigError:
     return ConfigError(*lines)
 
 
-def resolve_settings(schema: dict[str, Setting], *layers: dict, complete: bool = True) -> dict:
+def resolve_settings(schema: dict[str, Setting], *layers: dict, complete: bool = True,
+                     names: tuple[str, ...] = ()) -> dict:
     """Defaults, then each layer in order (bench defaults, config file, --set). With
     ``complete=False`` settings still without a value are allowed (an early check of what
     the user gave, before the bench supplies its defaults). All problems of all layers are
-    raised at once in one ConfigError (``problems``: one line each)."""
+    raised at once in one ConfigError (``problems``: one line each). ``names``: where each
+    layer's keys come from, as an unknown key's line names it (``protocol`` for a bench
+    file's [protocol] table; ``settings`` by default)."""
     out = {k: s.default for k, s in schema.items()}
     problems: list[str] = []
-    for layer in layers:
+    for i, layer in enumerate(layers):
+        where = names[i] if i < len(names) else "settings"
         for key, value in (layer or {}).items():
             if key not in schema:
-                problems.append(f"settings.{key}: unknown setting{did_you_mean(key, schema)}")
+                problems.append(f"{where}.{key}: unknown setting{did_you_mean(key, schema)}")
                 continue
             try:
                 out[key] = parse_setting(key, schema[key], value)

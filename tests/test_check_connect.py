@@ -34,3 +34,16 @@ def test_check_refuses_a_bad_file_and_reports_an_unreachable_instrument(tmp_path
     assert main(["check", "--bench", str(good), "--connect", "--json"]) == 1
     entry = json.loads(capsys.readouterr().out)["instruments"]["stage"]
     assert entry["ok"] is False and "stage" in entry["error"]
+
+
+def test_check_refuses_a_protocol_key_no_protocol_has(tmp_path, capsys):
+    """A misspelt [protocol] key: 'check' refuses it as 'run' would (it said 'valid'), naming
+    the key by its place in the file, with its near match."""
+    bench = tmp_path / "b.toml"
+    bench.write_text('[instruments.stage]\ndriver = "pi-gcs2"\nurl = "tcp://127.0.0.1:1"\n'
+                     '[protocol]\napproach_limt = 0.0047\nmax_sample_gap = 0.2\n')
+    assert main(["check", "--bench", str(bench)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["capillab: protocol.approach_limt: not a setting of any protocol (did you mean approach_limit?)"]
+    assert main(["run", "pull-off", "--bench", str(bench), "--out", str(tmp_path / "runs")]) == 2
+    assert "protocol.approach_limt: unknown setting" in capsys.readouterr().err
