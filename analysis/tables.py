@@ -194,7 +194,27 @@ def run_metadata(run: Run) -> dict:
     if isinstance(software, dict):
         meta["software"] = software
     meta["run_file"] = Path(run.path).name
+    meta.update(analysis_identity(run))
     return meta
+
+
+def analysis_identity(run: Run) -> dict:
+    """Which analysis version the run's results are (analysis/versions.py): ``analysis_version``
+    (its number), ``analysis_versions`` (how many there are), ``analysis_created`` and
+    ``analysis_changed`` (``{key: [recorded, used]}``: the settings and sample values it used
+    instead of the recorded ones, which the sample and settings above still show); {} when the
+    file has no version."""
+    from .versions import list_versions
+
+    try:
+        versions = list_versions(run.path)
+    except (OSError, KeyError, ValueError):
+        return {}
+    if not versions:
+        return {}
+    last = versions[-1]
+    return {"analysis_version": last["version"], "analysis_versions": len(versions),
+            "analysis_created": last.get("created"), "analysis_changed": last.get("changed") or {}}
 
 
 def _cf_time_units(run: Run) -> str:

@@ -116,22 +116,43 @@ def report_tables(run, result: dict) -> list[tuple[str, tuple, list[tuple]]]:
     run's identity, the results with their uncertainties, the uncertainty budgets (one row per
     component, the result named on its first), the settings, the sample, the instruments and
     the events."""
+    from capillab.analysis.tables import analysis_identity
+
     settings = run.meta("settings", {}) or {}
     sample = run.meta("sample", {}) or {}
     ids = run.meta("instruments", {}) or {}
+    analysis = analysis_identity(run) if run.results is not None else {}
+    changed = analysis.get("analysis_changed") or {}
     budgets = [(title if i == 0 else "", *row) for title, rows, _advice in budget_sections(result)
                for i, row in enumerate(rows)]
     events = [(f"{e.time:.4f}", e.kind, e.cycle + 1 if e.cycle >= 0 else "", e.detail,
                "" if not math.isfinite(e.value) else format_value(e.value, e.units)) for e in run.events]
+    run_rows = [(k, str(run.attrs.get(k, ""))) for k in RUN_KEYS]
+    if analysis:
+        run_rows.append(("analysis", f"version {analysis['analysis_version']} of {analysis['analysis_versions']} "
+                                     f"({analysis.get('analysis_created') or ''})"
+                         + "".join(f"; {k} {old} -> {new}" for k, (old, new) in changed.items())))
     return [
-        ("Run", ("", ""), [(k, str(run.attrs.get(k, ""))) for k in RUN_KEYS]),
+        ("Run", ("", ""), run_rows),
         ("Results", ("quantity", "value"), _result_rows(result)),
         ("Uncertainty budgets", ("result", *BUDGET_HEAD), budgets),
-        ("Settings", ("setting", "value"), sorted((k, str(v)) for k, v in settings.items())),
-        ("Sample", ("key", "value"), sorted((k, str(v)) for k, v in sample.items())),
+        ("Settings", ("setting", "value"), _used(settings, changed, "settings")),
+        ("Sample", ("key", "value"), _used(sample, changed, "sample")),
         ("Instruments", ("instrument", "identity"),
          [(n, json.dumps(i, default=str)) for n, i in ids.items()]),
         ("Events", ("t (s)", "kind", "cycle", "detail", "value"), events)]
+
+
+def _used(table: dict, changed: dict, kind: str) -> list[tuple]:
+    """A recorded table's rows, each value the results used: a reanalysis's own value beside
+    the recorded one ("20 (recorded 30)"), so the table matches the results shown."""
+    rows = []
+    for k, v in sorted(table.items()):
+        old_new = changed.get(f"{kind}.{k}")
+        rows.append((k, f"{old_new[1]} (recorded {v})" if old_new else str(v)))
+    rows += [(k.split(".", 1)[1], f"{new} (recorded: none)") for k, (_old, new) in sorted(changed.items())
+             if k.startswith(f"{kind}.") and k.split(".", 1)[1] not in table]
+    return rows
 
 
 RUN_KEYS = ("uid", "status", "reason", "start_time", "end_time", "operator", "capillab_version")

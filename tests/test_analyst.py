@@ -161,3 +161,22 @@ def test_out_that_is_a_file_is_refused_naming_it(run_file, tmp_path, capsys, com
     assert main([command[0], str(run_file), *command[1:], "--out", str(afile)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--out" in err[0] and "existing file" in err[0]
+
+
+def test_the_report_and_exports_name_the_analysis_version_and_what_it_used(run_file, tmp_path):
+    """After `analyze --sample theta_gripper_deg=20 --write`, the report's results are that
+    version's: its Run table names the version and the change, its Sample table shows the value
+    the results used beside the recorded one (it showed 30 beside results made with 20), and
+    every export's metadata carries the version."""
+    from capillab.daq.cli import main
+    from capillab.daq.report import report_tables
+
+    assert main(["analyze", str(run_file), "--sample", "theta_gripper_deg=20", "--write"]) == 0
+    run = read_run(run_file)
+    tables_by_title = {title: rows for title, _head, rows in report_tables(run, run.results)}
+    analysis = dict(tables_by_title["Run"])["analysis"]
+    assert analysis.startswith("version 1 of ") and "sample.theta_gripper_deg 30.0 -> 20" in analysis
+    assert dict(tables_by_title["Sample"])["theta_gripper_deg"].startswith("20")
+    assert "(recorded 30" in dict(tables_by_title["Sample"])["theta_gripper_deg"]
+    meta = tables.run_metadata(run)
+    assert meta["analysis_version"] == 1 and meta["analysis_changed"]["sample.theta_gripper_deg"][1] == 20
