@@ -207,6 +207,10 @@ class Catalog:
         self.dialect = self.url.split(":", 1)[0].split("+", 1)[0]
         if self.read_only and self._open_lite():
             return
+        if self.read_only and self.url.startswith("sqlite:///") and not Path(self.url[len("sqlite:///"):]).exists():
+            # a query must not leave an empty catalogue behind where none was
+            raise ConfigError(f"catalog {self.url[len('sqlite:///'):]}: no catalogue there "
+                              "(capillab catalog index DIR makes one)")
         from sqlalchemy import create_engine, event
 
         self.md, self.runs, self.texts, self.files, self.values = _schema()

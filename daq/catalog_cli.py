@@ -59,6 +59,7 @@ def cmd_query(args) -> int:
     asked = [key for kind, key, _op, _v in parse_where(where) if kind == "result"]
     cat = _open(args, read_only=True)
     try:
+        _known_results(cat, asked)
         # whole records for JSON and CSV, the driver's tuples (an Answer) for the rest
         records = cat.records(where, limit=args.limit) if args.json or args.csv else None
         answer = None if records is not None else _answer(cat, args, where, asked)
@@ -75,6 +76,26 @@ def cmd_query(args) -> int:
     else:
         _print_table(answer, limit=2 if not asked else None)
     return 0 if answer else 1
+
+
+def _known_results(cat, asked: list[str]) -> None:
+    """A result no run in the catalogue has (a misspelt key, or a run column written wrong:
+    ``protocl``) is named, with its near matches, instead of answering no run."""
+    if not asked:
+        return
+    import difflib
+
+    from .catalog import RUN_COLUMNS
+
+    held = cat.result_keys()
+    problems = []
+    for key in dict.fromkeys(asked):
+        if key not in held:
+            near = difflib.get_close_matches(key, [*RUN_COLUMNS, *held], n=2)
+            problems.append(f"--where {key}: no run in the catalogue has this result"
+                            + (f" (did you mean {' or '.join(near)}?)" if near else ""))
+    if problems:
+        raise ConfigError(*problems)
 
 
 def _answer(cat, args, where: str, asked: list[str]):

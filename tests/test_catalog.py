@@ -468,3 +468,21 @@ def test_nested_results_are_indexed_and_queried_by_their_dotted_key(tmp_path, ca
     capsys.readouterr()
     assert main(["catalog", "query", "--db", str(d), "--where", "evaporation.rate > 15 ug/s"]) == 0
     assert "evaporation.rate 19 ug/s" in capsys.readouterr().out
+
+
+def test_a_query_names_what_no_run_has_and_leaves_no_catalogue_behind(runs, tmp_path, capsys):
+    """A misspelt result or run column is named with its near matches (it answered '0 runs');
+    a query where there is no catalogue says so and makes none."""
+    d = tmp_path / "runs"
+    shutil.copytree(runs, d)
+    assert main(["catalog", "index", str(d)]) == 0
+    capsys.readouterr()
+    assert main(["catalog", "query", "--db", str(d), "--where", "protocl = pull-off"]) == 2
+    assert "protocl: no run in the catalogue has this result (did you mean protocol" in capsys.readouterr().err
+    assert main(["catalog", "query", "--db", str(d), "--where", "pull_off_force > 250 uN"]) == 2
+    assert "pull_off_force_mean" in capsys.readouterr().err
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["catalog", "query", "--db", str(empty), "--where", "status = completed"]) == 2
+    assert "no catalogue there" in capsys.readouterr().err
+    assert not list(empty.iterdir())
