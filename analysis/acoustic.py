@@ -421,14 +421,14 @@ def _base_sensor_check(run, settings) -> dict:
 def remeasure_frames(run, z) -> dict:
     """Track the sphere again on the frames the run kept (event ``frame``: the point's index,
     value the nominal pixel size) and compare with the recorded positions."""
-    from .runfile import RunFileError, read_frames
+    from .runfile import NoFrames, read_frames
 
     marks = run.events_of("frame")
     if not marks:
         return {"frames": 0}
     try:
         frames, _, _ = read_frames(run.path, "camera")
-    except RunFileError:
+    except NoFrames:
         return {"frames": 0}
     idx, zs = [], []
     for e, img in zip(marks, frames):

@@ -61,11 +61,11 @@ def measure_frames(run: Run) -> dict:
     """Gap, volume and contact angles from the run's camera frames (the first is the dry
     reference), with their spread over the frames; empty when the run holds no frames."""
     from .image.measure import measure
-    from .runfile import RunFileError, read_frames
+    from .runfile import NoFrames, read_frames
 
     try:
         frames, _, attrs = read_frames(run.path, "camera")
-    except RunFileError:
+    except NoFrames:
         return {}
     if len(frames) < 2:
         return {}

@@ -64,11 +64,11 @@ def _match(times: np.ndarray, events: list) -> list[tuple[int, object]]:
 def measure_frames(run) -> dict[int, list[dict]]:
     """Per cycle, the image measurement of each of its frames (with ``phase`` and ``travel``);
     empty when the run holds no frames."""
-    from .runfile import RunFileError, read_frames
+    from .runfile import NoFrames, read_frames
 
     try:
         frames, times, _ = read_frames(run.path, "camera")
-    except RunFileError:
+    except NoFrames:
         return {}
     events = _frame_events(run)
     ids = run.meta("instruments", {}) or {}

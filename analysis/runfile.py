@@ -60,6 +60,11 @@ class RunFileError(Exception):
     """The file is missing, empty, truncated, damaged, not HDF5 or not a capillab run file."""
 
 
+class NoFrames(RunFileError):
+    """The run holds no frames of that camera (it had none): an analysis goes on without them.
+    A file whose frames cannot be read is a RunFileError, not this."""
+
+
 @dataclass
 class Stream:
     name: str
@@ -396,9 +401,12 @@ def read_frames(path: str | Path, camera: str) -> tuple[np.ndarray, np.ndarray, 
     """The frames of ``camera`` (float grey levels), their times and the group's attributes."""
     with open_run_file(path) as (f, _how):
         if "images" not in f or camera not in f["images"]:
-            raise RunFileError(f"{path}: no frames from camera {camera!r}")
+            raise NoFrames(f"{path}: no frames from camera {camera!r}")
         g = f["images"][camera]
         scale = float(g["frames"].attrs.get("scale", 1.0))
         n = min(g["frames"].shape[0], g["time"].shape[0])
-        return (g["frames"][:n].astype(np.float64) / scale, g["time"][:n],
-                {k: _attr(v) for k, v in g.attrs.items()})
+        try:
+            return (g["frames"][:n].astype(np.float64) / scale, g["time"][:n],
+                    {k: _attr(v) for k, v in g.attrs.items()})
+        except OSError as exc:        # a chunk whose checksum fails, a truncated block
+            raise RunFileError(f"{path}: damaged frames of camera {camera!r} ({_one_line(exc)})") from None

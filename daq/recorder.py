@@ -157,15 +157,18 @@ class RunRecorder:
             sg = g.create_group(name)
             sg.attrs["units"] = unit
             sg.attrs["rate"] = np.nan
-            kw = {"compression": compression} if compression else {}
+            # a checksum per chunk (HDF5's Fletcher-32 filter): a damaged block is a read error,
+            # not data that silently changed
+            kw = {"compression": compression, "fletcher32": True} if compression else {"fletcher32": True}
             t = sg.create_dataset("time", shape=(0,), maxshape=(None,), dtype="<f8", chunks=(4096,), **kw)
             t.attrs["units"] = "s"
             v = sg.create_dataset("value", shape=(0,), maxshape=(None,), dtype="<f8", chunks=(4096,), **kw)
             v.attrs["units"] = unit
-        ev = f.create_dataset("events", shape=(0,), maxshape=(None,), dtype=EVENT_DTYPE, chunks=(256,))
+        ev = f.create_dataset("events", shape=(0,), maxshape=(None,), dtype=EVENT_DTYPE, chunks=(256,),
+                              fletcher32=True)
         ev.attrs["time_units"] = "s"
         fp = f.create_dataset("flush_points", shape=(0, 1 + len(streams)), maxshape=(None, 1 + len(streams)),
-                              dtype="<f8", chunks=(256, 1 + len(streams)))
+                              dtype="<f8", chunks=(256, 1 + len(streams)), fletcher32=True)
         fp.attrs["columns"] = json.dumps(["time"] + list(streams))
         fp.attrs["description"] = ("per flush: the run-clock time every stream is complete up to, "
                                    "then each stream's length")
@@ -429,10 +432,11 @@ def _create_images(f: h5py.File, images: dict[str, tuple[int, int]]) -> None:
     for name, (h, w) in images.items():
         cg = ig.create_group(name)
         fr = cg.create_dataset("frames", shape=(0, h, w), maxshape=(None, h, w), dtype="<u2",
-                               chunks=(1, h, w))
+                               chunks=(1, h, w), fletcher32=True)
         fr.attrs["scale"] = IMAGE_SCALE
         fr.attrs["description"] = "grey level x scale, rounded (uint16)"
-        t = cg.create_dataset("time", shape=(0,), maxshape=(None,), dtype="<f8", chunks=(256,))
+        t = cg.create_dataset("time", shape=(0,), maxshape=(None,), dtype="<f8", chunks=(256,),
+                              fletcher32=True)
         t.attrs["units"] = "s"
         cg.attrs["pixel_size"] = np.nan
 

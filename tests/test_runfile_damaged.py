@@ -325,3 +325,40 @@ def test_ctrl_c_during_a_swmr_read_ends_it_and_its_child(files, tmp_path):
     assert time.monotonic() - t0 < 3.0
     with pytest.raises(ProcessLookupError):
         os.kill(child, 0)
+
+
+def _damage_chunk(path, dataset, chunk=0):
+    """Overwrite bytes inside one stored chunk of ``dataset`` (the file's structure intact)."""
+    with h5py.File(path, "r") as f:
+        info = f[dataset].id.get_chunk_info(chunk)
+    with open(path, "r+b") as fh:
+        fh.seek(info.byte_offset + info.size // 2)
+        fh.write(b"\x07" * 64)
+
+
+def test_damaged_data_inside_a_whole_file_is_an_error_not_other_numbers(tmp_path):
+    """Every dataset carries a checksum per chunk (HDF5's Fletcher-32 filter): bytes changed
+    inside a stream or a frame make reading it an error naming the file, where before the
+    analysis silently read other numbers (or, for frames, fell back to the sample's nominal
+    volume)."""
+    from capillab.analysis.runfile import read_frames
+
+    path = tmp_path / "r.h5"
+    rec = RunRecorder(path, "pull-off", {"operator": "ana"}, STREAMS, images={"camera": (16, 24)})
+    rec.record_block("force", np.arange(5000) * 1e-3, np.sin(np.arange(5000) * 1e-2))
+    rec.record_block("deflection", np.arange(5000) * 1e-3, np.zeros(5000))
+    for i in range(3):
+        rec.record_frame("camera", 0.1 * i, np.full((16, 24), 0.5))
+    rec.close("completed")
+    frames = tmp_path / "frames.h5"
+    frames.write_bytes(path.read_bytes())
+    _damage_chunk(frames, "images/camera/frames", 1)
+    with pytest.raises(RunFileError, match="damaged frames of camera 'camera'"):
+        read_frames(frames, "camera")
+    stream = tmp_path / "stream.h5"
+    stream.write_bytes(path.read_bytes())
+    _damage_chunk(stream, "streams/force/value", 0)
+    with pytest.raises(RunFileError, match="damaged run file"):
+        read_run(stream)
+    code, _out, err = run_cli("info", str(stream))
+    assert code == 2 and "damaged" in one_line(err)
