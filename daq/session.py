@@ -133,7 +133,11 @@ def prepare(request: RunRequest) -> Prepared:
     check_out(request.out_dir, 0)          # a folder, writable: before a simulated bench starts
     file_settings = load_toml(request.config_file, "protocol config") if request.config_file else {}
     file_settings = file_settings.get("settings", file_settings)
-    resolve_settings(proto_cls.SETTINGS, file_settings, request.overrides, complete=False)
+    early = resolve_settings(proto_cls.SETTINGS, file_settings, request.overrides, complete=False)
+    if request.sim:
+        # before the simulated bench starts; a bench file's own [protocol] table is known only
+        # below (nothing is open before execute either way)
+        _check_settings(proto_cls, early)
     if request.sim:
         log.info("starting the simulated %s bench", proto_cls.BENCH)
         raw, text, sim_bench = open_bench(proto_cls.BENCH, faults=request.faults or None,
@@ -145,6 +149,7 @@ def prepare(request: RunRequest) -> Prepared:
     try:
         bench = check_bench(raw)
         settings = resolve_settings(proto_cls.SETTINGS, bench.protocol, file_settings, request.overrides)
+        _check_settings(proto_cls, settings)
         rated = rated_problems(proto_cls.SETTINGS, settings, {**proto_cls.ROLES, **proto_cls.OPTIONAL_ROLES},
                                bench.rating)
         if rated:
@@ -167,6 +172,14 @@ def prepare(request: RunRequest) -> Prepared:
             sim_bench.stop()
         raise
     return Prepared(request, proto_cls, protocol, settings, bench, text, interlocks, liquid, sim_bench)
+
+
+def _check_settings(proto_cls: type[Protocol], settings: dict) -> None:
+    """The protocol's checks of its settings alone (``Protocol.check_settings``): a
+    ConfigError listing every problem."""
+    problems = proto_cls.check_settings(settings)
+    if problems:
+        raise ConfigError(*problems)
 
 
 def _operator_for(prepared: Prepared, operator: Operator | None, instruments=None) -> Operator:

@@ -1,6 +1,8 @@
 """What every protocol is: NAME, BENCH (its simulated bench), SETTINGS (the schema), ROLES
 (role -> the capabilities it needs) and OPTIONAL_ROLES, STREAMS, ``run(ctx)``,
-``analyze(run)`` and ``summary(result)``; VIEWS (protocols/views.py) declares what the window,
+``analyze(run)`` and ``summary(result)``; ANALYSIS_SETTINGS (what a reanalysis may change) and
+RECORD_SETTINGS; ``check_settings`` (the checks of the settings alone, made before any bench
+starts); VIEWS (protocols/views.py) declares what the window,
 the NeXus writer, the report and reanalysis show of it. Pauses call ``hold`` (stop the
 actuators where they are), ``idle`` (keep recording) and ``resume``."""
 from __future__ import annotations
@@ -24,6 +26,15 @@ class Protocol:
     SOURCES: dict[str, str] = {}          # stream -> the role whose instrument delivers it
     #: what the window, the NeXus writer, the report and reanalysis show (protocols/views.py)
     VIEWS: Views = Views()
+    #: the settings that are parameters of the protocol's analysis (detection thresholds,
+    #: calibration constants, fit options, uncertainty inputs): ``capillab analyze --set`` may
+    #: change them. Every other setting is an acquisition setting, how the bench was driven,
+    #: which no reanalysis can change (daq/batch.py refuses it).
+    ANALYSIS_SETTINGS: frozenset[str] = frozenset()
+    #: acquisition settings that the analysis reads as the record of how the run went (the
+    #: readings averaged per point, the stage's blind travel): it uses the recorded value, and a
+    #: reanalysis cannot change them either
+    RECORD_SETTINGS: frozenset[str] = frozenset()
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -32,9 +43,25 @@ class Protocol:
         legacy = cls.__dict__.get("NEXUS_PLOT")
         if legacy is not None and "VIEWS" not in cls.__dict__:
             cls.VIEWS = dataclasses.replace(cls.VIEWS, nexus_plot=tuple(legacy))
+        # a declared analysis setting the schema lacks is a typing slip: refused at import
+        unknown = sorted((cls.ANALYSIS_SETTINGS | cls.RECORD_SETTINGS) - set(cls.SETTINGS))
+        if unknown:
+            raise TypeError(f"{cls.__name__}: ANALYSIS_SETTINGS/RECORD_SETTINGS name no setting: "
+                            f"{', '.join(unknown)}")
 
     def __init__(self, settings: dict):
         self.s = settings
+
+    @classmethod
+    def check_settings(cls, settings: dict) -> list[str]:
+        """The problems of the settings alone, one line each naming its key
+        (``settings.frequencies: ...``); no bench is needed. The session calls it before the
+        simulated bench starts (with the defaults, the config file and ``--set``) and again
+        with the bench's ``[protocol]`` table merged in. A value still None (the bench gives
+        it) is not checked. It reads no setting that a simulated bench's ``[protocol]`` table
+        supplies (tests/test_settings_checks.py): those are checked once the bench is known, in
+        the constructor."""
+        return []
 
     def streams(self) -> dict:
         return dict(self.STREAMS)

@@ -59,11 +59,21 @@ class CalibrateDisplacementSensor(Protocol):
 
     def __init__(self, settings):
         self.s = settings
-        self.steps = parse_range(settings["steps"], "m", "setting steps")
-        if len(self.steps) < 3:
-            raise ConfigError("setting steps: at least three steps are needed for a slope")
-        if any(b <= a for a, b in zip(self.steps, self.steps[1:])):
-            raise ConfigError("setting steps: must increase (one direction keeps the backlash constant)")
+        self.steps = parse_range(settings["steps"], "m", "settings.steps")
+
+    @classmethod
+    def check_settings(cls, settings: dict) -> list[str]:
+        """At least three steps (a slope), increasing (one direction keeps the backlash constant)."""
+        try:
+            steps = parse_range(settings["steps"], "m", "settings.steps")
+        except ConfigError as exc:
+            return list(exc.problems)
+        if len(steps) < 3:
+            return [f"settings.steps: at least three steps are needed for a slope, got {settings['steps']!r}"]
+        if any(b <= a for a, b in zip(steps, steps[1:])):
+            return [f"settings.steps: must increase (one direction keeps the backlash constant), got "
+                    f"{settings['steps']!r}"]
+        return []
 
     def streams(self):
         return dict(self.STREAMS)

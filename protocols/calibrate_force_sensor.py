@@ -83,14 +83,28 @@ class CalibrateForceSensor(Protocol):
 
     def __init__(self, settings):
         self.s = settings
-        if settings["hold"] >= settings["period"]:
-            raise ConfigError("setting hold must be shorter than period")
+        self.masses = self._masses(settings)
+
+    @staticmethod
+    def _masses(settings: dict) -> list[float]:
         from capillab.daq.units import parse_quantity
 
         text = str(settings["masses"]).strip()
-        self.masses = [parse_quantity(m, "kg", "setting masses") for m in text.split(",")] if text else []
-        if len(self.masses) < 2:
-            raise ConfigError("setting masses: at least two masses")
+        return [parse_quantity(m, "kg", "settings.masses") for m in text.split(",")] if text else []
+
+    @classmethod
+    def check_settings(cls, settings: dict) -> list[str]:
+        """The load held for less than its period; at least two masses for the static slope."""
+        problems = []
+        if settings["hold"] >= settings["period"]:
+            problems.append(f"settings.hold: must be shorter than period ({settings['period']:g} s), got "
+                            f"{settings['hold']:g} s")
+        try:
+            if len(cls._masses(settings)) < 2:
+                problems.append(f"settings.masses: at least two masses, got {settings['masses']!r}")
+        except ConfigError as exc:
+            problems += exc.problems
+        return problems
 
     def streams(self):
         return dict(self.STREAMS)

@@ -120,12 +120,18 @@ class CalibrateBeam(Protocol):
 
     def __init__(self, settings):
         self.s = settings
+        self.masses = [parse_quantity(m, "kg", "settings.masses") for m in settings["masses"].split(",")]
+
+    @classmethod
+    def check_settings(cls, settings: dict) -> list[str]:
+        """At least three proof masses: the beam's stiffness is a slope with its uncertainty."""
         try:
-            self.masses = [parse_quantity(m, "kg", "setting masses") for m in settings["masses"].split(",")]
-        except ConfigError:
-            raise
-        if len(self.masses) < 3:
-            raise ConfigError("setting masses: at least three masses")
+            masses = [parse_quantity(m, "kg", "settings.masses") for m in settings["masses"].split(",")]
+        except ConfigError as exc:
+            return list(exc.problems)
+        if len(masses) < 3:
+            return [f"settings.masses: at least three masses, got {settings['masses']!r}"]
+        return []
 
     def streams(self):
         return dict(self.STREAMS)

@@ -63,8 +63,15 @@ class CapillaryRise(Protocol):
                 raise ConfigError(f"setting {key} is needed (stage positions of this bench)")
         if not settings["approach_limit"] < settings["approach_start"]:
             raise ConfigError("setting approach_limit must lie below approach_start (the tube is lowered)")
+
+    @classmethod
+    def check_settings(cls, settings: dict) -> list[str]:
+        """The least record within the longest (the stage positions are the bench's: the
+        constructor checks them)."""
         if settings["min_record"] > settings["max_duration"]:
-            raise ConfigError("setting min_record must not exceed max_duration")
+            return [f"settings.min_record: must not exceed max_duration ({settings['max_duration']:g} s), "
+                    f"got {settings['min_record']:g} s"]
+        return []
 
     def images(self, bench_config) -> dict:
         return camera_frame_size(bench_config, "the capillary-rise run file needs the camera's frame size "

@@ -24,7 +24,7 @@ from capillab import clock
 from capillab.analysis import figures, granular
 from capillab.analysis.events import EventKind
 from capillab.analysis.image.slope import SlopeError, measure_slope, slope_change
-from capillab.daq.errors import ConfigError, RunFailed
+from capillab.daq.errors import RunFailed
 from capillab.daq.settings import Setting
 from capillab.drivers.errors import CommandRejected, OutOfRange
 from capillab.drivers.interfaces import Balance, Camera, Tareable
@@ -55,13 +55,18 @@ class GranularEvaporation(Protocol):
                "slope_angle_std": "camera"}
     ROLES = {"balance": (Balance,), "camera": (Camera,)}
 
-    def __init__(self, settings: dict):
-        super().__init__(settings)
-        if settings["frame_interval"] > settings["duration"]:
-            raise ConfigError("setting frame_interval must not exceed duration (no frame of the slope otherwise)")
-        if settings["mass_interval"] > settings["duration"] / 8:
-            raise ConfigError("setting mass_interval: at least 8 weighings within duration are needed "
-                              "for the drying curve")
+    @classmethod
+    def check_settings(cls, settings: dict) -> list[str]:
+        """A frame of the slope within ``duration``, and at least 8 weighings for the drying
+        curve's fit."""
+        s, problems = settings, []
+        if s["frame_interval"] > s["duration"]:
+            problems.append(f"settings.frame_interval: {s['frame_interval']:g} s exceeds duration "
+                            f"({s['duration']:g} s): no frame of the slope otherwise")
+        if s["mass_interval"] > s["duration"] / 8:
+            problems.append(f"settings.mass_interval: {s['mass_interval']:g} s gives fewer than 8 weighings "
+                            f"within duration ({s['duration']:g} s); the drying curve needs at least 8")
+        return problems
 
     def images(self, bench_config) -> dict:
         return camera_frame_size(bench_config, "the granular-evaporation run file needs the camera's frame "

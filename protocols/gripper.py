@@ -63,11 +63,16 @@ class _GripperBase(Protocol):
         self._last_index = None          # the camera's last frame index (a jump: frames lost)
         if settings.get("start") is None:
             raise ConfigError("setting start is needed (the stage position of the imaging view)")
+
+    @classmethod
+    def check_settings(cls, settings: dict) -> list[str]:
+        """The liquid, when named, is one analysis.liquids knows."""
         if settings.get("liquid"):
             try:
                 find_liquid(settings["liquid"])
             except ModelError as exc:
-                raise ConfigError(f"setting liquid: {exc}") from None
+                return [f"settings.liquid: {exc}"]
+        return []
 
     def images(self, bench_config) -> dict:
         return camera_frame_size(bench_config, f"the {self.NAME} run file needs the camera's frame size "

@@ -23,20 +23,34 @@ from capillab.drivers.interfaces import (
     HarmonicDrive,
     Tareable,
 )
+from capillab.quantities import QuantityError, to_int
 
 from .acquire import blocks, guarded_force
 from .base import LivePlot, Protocol, Views
 
 
 def parse_frequencies(text: str) -> list[float]:
-    s = str(text)
+    """The sweep's frequencies (Hz): ``start:stop:count`` log-spaced or a comma list, each a
+    number with its unit (``1kHz``) or bare Hz, as the setting declares (``each="Hz"``); a
+    ConfigError naming ``settings.frequencies``."""
+    from capillab.daq.units import parse_quantity
+
+    where, s = "settings.frequencies", str(text)
+    parts = s.split(":")
+    if ":" in s and len(parts) != 3:
+        raise ConfigError(f"{where}: give start:stop:count (log) or a comma list, got {s!r}")
+    values = [parse_quantity(p.strip(), "Hz", where) for p in (parts[:2] if ":" in s else s.split(","))]
+    if min(values) <= 0:
+        raise ConfigError(f"{where}: frequencies must be positive, got {s!r}")
+    if ":" not in s:
+        return values
     try:
-        if ":" in s:
-            a, b, n = s.split(":")
-            return list(np.logspace(math.log10(float(a)), math.log10(float(b)), int(n)))
-        return [float(x) for x in s.split(",")]
-    except ValueError:
-        raise ConfigError(f"setting frequencies: give start:stop:count (log) or a comma list, got {s!r}") from None
+        count = to_int(parts[2].strip())
+    except QuantityError:
+        raise ConfigError(f"{where}: count in {s!r} must be an integer") from None
+    if count < 1:
+        raise ConfigError(f"{where}: count must be at least 1, got {count}")
+    return [float(f) for f in np.logspace(math.log10(values[0]), math.log10(values[1]), count)]
 
 
 def _live_plot_options(settings: dict) -> dict:
@@ -74,10 +88,15 @@ class Harmonic(Protocol):
     def __init__(self, settings: dict):
         self.s = settings
         self.freqs = parse_frequencies(settings["frequencies"])
-        if not self.freqs or min(self.freqs) <= 0:
-            raise ConfigError("setting frequencies: frequencies must be positive")
-        if settings["stroke"] <= 0:
-            raise ConfigError("setting stroke must be positive")
+
+    @classmethod
+    def check_settings(cls, settings: dict) -> list[str]:
+        """The sweep's frequencies readable and positive (the stroke's range is its schema's)."""
+        try:
+            parse_frequencies(settings["frequencies"])
+        except ConfigError as exc:
+            return list(exc.problems)
+        return []
 
     def images(self, bench_config) -> dict | None:
         if "camera" not in (bench_config.get("roles") or {}):

@@ -73,9 +73,20 @@ class LateralStatic(_Lateral):
 
     def __init__(self, settings: dict):
         super().__init__(settings)
-        self.shifts = parse_range(settings["shifts"], "m", "setting shifts")
-        if len(self.shifts) < 3:
-            raise ConfigError("setting shifts: at least three shifts are needed for a slope")
+        self.shifts = parse_range(settings["shifts"], "m", "settings.shifts")
+
+    @classmethod
+    def check_settings(cls, settings: dict) -> list[str]:
+        """At least three shifts: the force against the shift is fitted with a slope and its
+        uncertainty."""
+        try:
+            shifts = parse_range(settings["shifts"], "m", "settings.shifts")
+        except ConfigError as exc:
+            return list(exc.problems)
+        if len(shifts) < 3:
+            return [f"settings.shifts: at least three shifts are needed for a slope, got {len(shifts)} "
+                    f"({settings['shifts']!r})"]
+        return []
 
     def run(self, ctx) -> None:
         stage, daq, sensors = self._prepare(ctx)

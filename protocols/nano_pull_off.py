@@ -76,20 +76,33 @@ class AfmPullOff(Protocol):
 
     def __init__(self, settings: dict):
         self.s = settings
-        from capillab.daq.units import parse_range
-
-        text = settings["humidities"]
-        try:
-            values = (parse_range(text, "", "settings.humidities") if ":" in text
-                      else [float(x) for x in text.split(",")])
-        except (ValueError, ConfigError) as exc:
-            raise ConfigError(f"settings.humidities: {exc}") from None
-        if not values:
-            raise ConfigError("settings.humidities: give at least one humidity")
-        self.targets = [v / 100.0 for v in values]
+        self.targets = [v / 100.0 for v in self._humidities(settings["humidities"])]
         if settings["approach_limit"] is not None and settings["approach_start"] is not None \
                 and settings["approach_limit"] == settings["approach_start"]:
             raise ConfigError("settings.approach_limit: must differ from approach_start")
+
+    @staticmethod
+    def _humidities(text: str) -> list[float]:
+        """The humidity steps (%): ``start:stop:count`` or a comma list; at least one."""
+        from capillab.daq.units import parse_range
+
+        try:
+            values = (parse_range(text, "", "settings.humidities") if ":" in text
+                      else [float(x) for x in text.split(",")])
+        except ValueError as exc:
+            raise ConfigError(f"settings.humidities: {exc}") from None
+        if not values:
+            raise ConfigError("settings.humidities: give at least one humidity")
+        return values
+
+    @classmethod
+    def check_settings(cls, settings: dict) -> list[str]:
+        """The humidity steps readable (their range is the schema's)."""
+        try:
+            cls._humidities(settings["humidities"])
+        except ConfigError as exc:
+            return list(exc.problems)
+        return []
 
     # --- humidity -------------------------------------------------------------------------
     def _read_rh(self, ctx, hygrometer):

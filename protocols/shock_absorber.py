@@ -128,13 +128,22 @@ class CalibrateFlexure(Protocol):
 
     def __init__(self, settings):
         super().__init__(settings)
-        masses = [parse_quantity(m, "kg", "setting masses") for m in settings["masses"].split(",")]
+        self.masses = sorted(set(parse_quantity(m, "kg", "settings.masses") for m in settings["masses"].split(",")))
+
+    @classmethod
+    def check_settings(cls, settings: dict) -> list[str]:
+        """At least four different masses, none negative: a slope, two branches and their
+        uncertainties."""
+        try:
+            masses = [parse_quantity(m, "kg", "settings.masses") for m in settings["masses"].split(",")]
+        except ConfigError as exc:
+            return list(exc.problems)
         if any(m < 0 for m in masses):
-            raise ConfigError("setting masses: a mass cannot be negative")
-        self.masses = sorted(set(masses))
-        if len(self.masses) < 4:
-            raise ConfigError("setting masses: at least four different masses (a slope, two branches and their "
-                              "uncertainties)")
+            return [f"settings.masses: a mass cannot be negative, got {settings['masses']!r}"]
+        if len(set(masses)) < 4:
+            return [f"settings.masses: at least four different masses (a slope, two branches and their "
+                    f"uncertainties), got {settings['masses']!r}"]
+        return []
 
     def run(self, ctx) -> None:
         lasers = Lasers(ctx)

@@ -216,22 +216,24 @@ def test_lc2440_driver_takes_the_calibration_file(tmp_path):
 
 
 def test_settings_are_checked():
-    from capillab.daq.errors import ConfigError
+    """The protocols' own checks of their settings (``check_settings``, made before any bench
+    starts): one line each naming ``settings.<key>``."""
     from capillab.daq.settings import resolve_settings
     from capillab.protocols import load
 
-    def make(name, **over):
+    def problems(name, **over):
         cls = load(name)
         base = {"origin": 0.01} if "origin" in cls.SETTINGS else {}
-        return cls(resolve_settings(cls.SETTINGS, base, over))
+        return cls.check_settings(resolve_settings(cls.SETTINGS, base, over))
 
-    with pytest.raises(ConfigError, match="must increase"):
-        make("calibrate-displacement-sensor", steps="100um:0um:3")
-    with pytest.raises(ConfigError, match="at least three"):
-        make("calibrate-displacement-sensor", steps="0um:50um:2")
-    with pytest.raises(ConfigError, match="at least two masses"):
-        make("calibrate-force-sensor", masses="20mg")
-    assert make("calibrate-force-sensor").masses == pytest.approx([0, 10e-6, 20e-6, 50e-6, 100e-6, 0])
+    assert problems("calibrate-displacement-sensor", steps="100um:0um:3") == [
+        "settings.steps: must increase (one direction keeps the backlash constant), got '100um:0um:3'"]
+    assert problems("calibrate-displacement-sensor", steps="0um:50um:2")[0].startswith(
+        "settings.steps: at least three steps")
+    assert problems("calibrate-force-sensor", masses="20mg") == ["settings.masses: at least two masses, got '20mg'"]
+    assert problems("calibrate-displacement-sensor") == problems("calibrate-force-sensor") == []
+    cls = load("calibrate-force-sensor")
+    assert cls(resolve_settings(cls.SETTINGS)).masses == pytest.approx([0, 10e-6, 20e-6, 50e-6, 100e-6, 0])
 
 
 def test_hung_masses_and_their_tolerance():
