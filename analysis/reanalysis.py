@@ -57,7 +57,13 @@ def _event(d) -> Event:
 def reanalyze(run: Run, protocol_cls, settings: dict | None = None, sample: dict | None = None,
               redetect: bool = True) -> tuple[dict, dict]:
     """(results, changed) of ``protocol_cls.analyze`` on the run with the overrides, after the
-    protocol's ``VIEWS.redetect`` (when it declares one and ``redetect``)."""
+    protocol's ``VIEWS.redetect`` (when it declares one and ``redetect``). A setting outside
+    the protocol's ``ANALYSIS_SETTINGS`` (an acquisition setting: the analysis does not take
+    it) is a ValueError naming it, never a "changed" that changed nothing."""
+    fixed = sorted(set(settings or {}) - set(protocol_cls.ANALYSIS_SETTINGS))
+    if fixed:
+        raise ValueError(f"settings.{fixed[0]}: not an analysis setting of {protocol_cls.NAME} "
+                         f"(those are: {', '.join(sorted(protocol_cls.ANALYSIS_SETTINGS)) or 'none'})")
     new, changed = with_overrides(run, settings, sample)
     again = protocol_cls.VIEWS.redetect
     if redetect and again is not None:

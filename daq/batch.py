@@ -38,13 +38,34 @@ def run_files(args: list[str]) -> list[Path]:
     return out
 
 
+def acquisition_problems(protocol_cls, keys) -> list[str]:
+    """One line per setting among ``keys`` that a reanalysis cannot change: every setting of
+    the protocol outside its ``ANALYSIS_SETTINGS`` is an acquisition setting, how the bench was
+    driven (the ``RECORD_SETTINGS`` among them are read by the analysis as recorded). Keys the
+    protocol lacks are left to the schema's own "unknown setting"."""
+    allowed = sorted(protocol_cls.ANALYSIS_SETTINGS)
+    can = (f"{protocol_cls.NAME}'s analysis settings: {', '.join(allowed)}" if allowed
+           else f"{protocol_cls.NAME}'s analysis takes no setting")
+    out = []
+    for key in keys:
+        if key not in protocol_cls.SETTINGS or key in protocol_cls.ANALYSIS_SETTINGS:
+            continue
+        why = ("the analysis reads the value recorded" if key in protocol_cls.RECORD_SETTINGS
+               else "how the bench was driven")
+        out.append(f"settings.{key}: an acquisition setting ({why}), which a reanalysis cannot change ({can})")
+    return out
+
+
 def check_overrides(protocol_cls, settings: dict, sample: dict, recorded_sample: dict) -> tuple[dict, dict]:
-    """Overrides parsed and range-checked like a run's own (units allowed); ConfigError lists
-    every problem."""
+    """Overrides parsed and range-checked like a run's own (units allowed), settings only among
+    the protocol's analysis settings; ConfigError lists every problem."""
     from .sample import validate_sample
     from .settings import resolve_settings
 
-    problems = []
+    problems = acquisition_problems(protocol_cls, settings)
+    # an acquisition setting is refused whatever its value: one line for it, not two
+    settings = {k: v for k, v in settings.items()
+                if k not in protocol_cls.SETTINGS or k in protocol_cls.ANALYSIS_SETTINGS}
     parsed_settings = {}
     if settings:
         try:

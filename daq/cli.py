@@ -130,13 +130,23 @@ def cmd_protocols(args) -> int:
         if text:
             print(textwrap.fill(text, width=96, initial_indent="    ", subsequent_indent="    ",
                                 break_on_hyphens=False))
+        print(textwrap.fill(_REANALYSIS, width=96, initial_indent="    ", subsequent_indent="      "))
         for key, spec in cls.SETTINGS.items():
-            print(f"    {key:<20} {_default_text(spec):<22} {readable(spec.help)}")
+            print(f"  {_mark(cls, key)} {key:<20} {_default_text(spec):<22} {readable(spec.help)}")
             if spec.describe_bound():
                 print(textwrap.fill(f"bound: {readable(spec.describe_bound())}", width=96,
                                     initial_indent=" " * 48, subsequent_indent=" " * 50))
         print()
     return 0
+
+
+#: the legend of ``capillab protocols``' marks (Protocol.ANALYSIS_SETTINGS, RECORD_SETTINGS)
+_REANALYSIS = ("A: an analysis setting, `capillab analyze RUN --set` may change it; R: read by the "
+               "analysis as recorded; unmarked: acquisition, fixed by the run")
+
+
+def _mark(cls, key: str) -> str:
+    return "A" if key in cls.ANALYSIS_SETTINGS else "R" if key in cls.RECORD_SETTINGS else " "
 
 
 def _default_text(spec) -> str:

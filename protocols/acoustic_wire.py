@@ -61,6 +61,10 @@ from .motion import Approach, bounded_move, prepare_stage
 
 class AcousticWire(Protocol):
     NAME = "acoustic-wire"
+    #: reanalysis: the uncertainty inputs of the force budget; the wire's linear range ended the
+    #: legs and the base sensor's range chose the base, as recorded
+    ANALYSIS_SETTINGS = frozenset({"position_uncertainty", "wire_length_uncertainty", "pixel_size_uncertainty"})
+    RECORD_SETTINGS = frozenset({"delta_max", "base_sensor_range"})
     VIEWS = Views(nexus_plot=("acoustic_force", "position"), figures=figures.acoustic_figures,
                   headline="acoustic_force")
     BENCH = "acoustic"

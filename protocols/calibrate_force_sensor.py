@@ -62,6 +62,8 @@ def mass_tolerance(mass: float) -> float:
 
 class CalibrateForceSensor(Protocol):
     NAME = "calibrate-force-sensor"
+    #: reanalysis: the step force applied sets the edge detector's threshold (30 % of the step)
+    RECORD_SETTINGS = frozenset({"force"})
     VIEWS = Views(figures=figures.calibrate_force_sensor_figures, headline="sensitivity")
     BENCH = "force-sensor"
     STREAMS = {"force": "N", "load": "N"}

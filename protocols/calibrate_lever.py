@@ -204,6 +204,9 @@ def record_nominal(ctx, lever) -> None:
 
 class CalibrateLever(Protocol):
     NAME = "calibrate-lever"
+    #: reanalysis: the lever's sensitivity and thermal stiffness are computed again from the
+    #: records
+    ANALYSIS_SETTINGS = frozenset({"contact_threshold", "mode_factor", "thermal_nperseg"})
     VIEWS = Views(figures=figures.calibrate_lever_figures, headline="thermal")
     BENCH = "afm"
     STREAMS = {"lever_signal": "V", "stage_position": "m", "thermal": "V", "humidity": "1", "temperature": "K"}

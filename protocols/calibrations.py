@@ -204,6 +204,8 @@ class CalibrateBeam(Protocol):
 
 class CalibrateShuttle(Protocol):
     NAME = "calibrate-shuttle"
+    #: reanalysis: the mass of k = m (w^2 + 1/tau^2)
+    ANALYSIS_SETTINGS = frozenset({"shuttle_mass"})
     VIEWS = Views(figures=figures.calibrate_shuttle_figures, headline="ringdown")
     BENCH = "lateral-dry"
     STREAMS = {"x": "m", "e": "m"}
@@ -337,6 +339,8 @@ class CalibrateShuttle(Protocol):
 
 class CalibrateCamera(Protocol):
     NAME = "calibrate-camera"
+    #: reanalysis: the gauge length the pixel size is measured against
+    ANALYSIS_SETTINGS = frozenset({"gauge"})
     VIEWS = Views(figures=figures.calibrate_camera_figures, headline="scale")
     BENCH = "camera"
     STREAMS: dict = {}

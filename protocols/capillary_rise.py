@@ -29,6 +29,8 @@ from .motion import Approach, approach_until, bounded_move, prepare_stage, segme
 
 class CapillaryRise(Protocol):
     NAME = "capillary-rise"
+    #: reanalysis: the image scale and the rise model fitted
+    ANALYSIS_SETTINGS = frozenset({"pixel_size", "rise_model"})
     VIEWS = Views(figures=figures.capillary_rise_figures, headline="rise")
     BENCH = "capillary-rise"
     SETTINGS = {

@@ -34,6 +34,8 @@ from .base import Protocol, Views, camera_frame_size
 
 class GranularEvaporation(Protocol):
     NAME = "granular-evaporation"
+    #: reanalysis: the balance's drift budgeted on the drying curve
+    ANALYSIS_SETTINGS = frozenset({"balance_drift_std"})
     VIEWS = Views(figures=figures.granular_figures, headline="drying")
     BENCH = "granular-evaporation"
     SETTINGS = {

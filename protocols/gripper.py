@@ -138,6 +138,8 @@ class _GripperBase(Protocol):
 
 class ContactAngleHysteresis(_GripperBase):
     NAME = "contact-angle-hysteresis"
+    #: reanalysis: the image scale
+    ANALYSIS_SETTINGS = frozenset({"pixel_size"})
     VIEWS = Views(figures=figures.hysteresis_figures, headline="angles")
     BENCH = "contact-angle-hysteresis"
     SETTINGS = {
@@ -199,6 +201,8 @@ class ContactAngleHysteresis(_GripperBase):
 
 class GripperFeeding(_GripperBase):
     NAME = "gripper-feeding"
+    #: reanalysis: the image scale
+    ANALYSIS_SETTINGS = frozenset({"pixel_size"})
     VIEWS = Views(figures=figures.gripper_feeding_figures, headline="drop_shape")
     BENCH = "gripper-feeding"
     SETTINGS = {

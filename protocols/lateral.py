@@ -64,6 +64,8 @@ class _Lateral(Protocol):
 
 class LateralStatic(_Lateral):
     NAME = "lateral-static"
+    #: reanalysis: the shuttle's stiffness turns its deflection into the force
+    ANALYSIS_SETTINGS = frozenset({"shuttle_stiffness"})
     VIEWS = Views(nexus_plot=("force", "shift"), figures=figures.lateral_static_figures,
                   headline="force_shift")
     SETTINGS = {**_Lateral.COMMON,
@@ -124,6 +126,8 @@ class LateralStatic(_Lateral):
 
 class LateralDynamic(_Lateral):
     NAME = "lateral-dynamic"
+    #: reanalysis: the ring-down fit's skips and the stiffnesses it takes as known
+    ANALYSIS_SETTINGS = frozenset({"shuttle_stiffness", "fit_skips", "lateral_stiffness"})
     VIEWS = Views(live_plot=LivePlot("decay", "decay"), figures=figures.lateral_dynamic_figures,
                   headline="decay")
     SETTINGS = {**_Lateral.COMMON,

@@ -44,6 +44,9 @@ from .base import Protocol, Views
 
 class AfmPullOff(Protocol):
     NAME = "afm-pull-off"
+    #: reanalysis: the lever's sensitivity and thermal stiffness are computed again from the
+    #: records
+    ANALYSIS_SETTINGS = frozenset({"contact_threshold", "mode_factor", "thermal_nperseg"})
     VIEWS = Views(nexus_plot=("pull_off_force", "humidity"), model_curve=figures.tip_model_curve)
     BENCH = "afm"
     STREAMS = {"lever_signal": "V", "stage_position": "m", "thermal": "V", "humidity": "1", "temperature": "K"}

@@ -50,6 +50,11 @@ def _live_model(sample: dict) -> dict | None:
 
 class PullOff(Protocol):
     NAME = "pull-off"
+    #: reanalysis: the phases are re-detected from the streams with the thresholds
+    #: (analysis.pulloff_detect); the blind travel flags a rupture bracket wider than the stage ran
+    #: blind
+    ANALYSIS_SETTINGS = frozenset({"contact_force", "jump_in_force", "rupture_force"})
+    RECORD_SETTINGS = frozenset({"max_blind_travel"})
     VIEWS = Views(
         nexus_plot=("streams:force", "streams:stage_position"),
         live_plot=LivePlot("force-position", "force vs position", model=_live_model),

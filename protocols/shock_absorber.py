@@ -206,6 +206,10 @@ def read_calibration(path: str) -> dict:
 
 class ShockAbsorber(Protocol):
     NAME = "shock-absorber"
+    #: reanalysis: the laser's resolution enters the budget; the readings averaged per point, as
+    #: recorded, divide the scatter
+    ANALYSIS_SETTINGS = frozenset({"sensor_resolution"})
+    RECORD_SETTINGS = frozenset({"samples"})
     VIEWS = Views(figures=figures.shock_absorber_figures, headline="characteristic")
     BENCH = "shock"
     STREAMS = {"dz": "m", "dx": "m", "stage_z": "m", "stage_x": "m",

@@ -67,6 +67,7 @@ class Spring(Protocol):
     BENCH = BENCH
     ROLES = {"daq": (BufferedInput,)}
     STREAMS = {"extension": "m", "force": "N"}
+    ANALYSIS_SETTINGS = frozenset({"segments"})       # the redetect entry point reads it
     SETTINGS = {"duration": Setting(2.0, "s", gt=0, help="stretching time"),
                 "rate": Setting(500.0, "Hz", gt=0, help="sampling rate"),
                 "segments": Setting(5, kind=int, ge=2, help="points of the force-extension curve")}
