@@ -411,7 +411,9 @@ def add_parsers(sub) -> None:
     a = sub.add_parser("analyze", help="(re)analyse run files with new parameters")
     a.add_argument("runs", nargs="+", metavar="RUN", help="run files or folders of run files")
     a.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="a protocol setting (detection thresholds, fit options)")
+                   help="an analysis setting of the run's protocol (detection thresholds, fit options, "
+                        "calibration constants: 'capillab protocols NAME' marks them A); an acquisition "
+                        "setting is refused")
     a.add_argument("--sample", action="append", default=[], metavar="KEY=VALUE",
                    help="a [sample] value (contact angle, volume, liquid)")
     a.add_argument("--write", action="store_true", help="append the analysis as a new version")
