@@ -65,6 +65,7 @@ def cmd_analyze(args) -> int:
         stored = _stored_version(paths[0], args.version)
         params = stored.get("parameters") or {}
         settings, sample = dict(params.get("settings") or {}), dict(params.get("sample") or {})
+        settings = _analysis_part(paths[0], settings, args.version)
     if len(paths) == 1 and args.jobs == 1 and not args.scheduler and not args.csv:
         return _analyze_one(args, paths[0], settings, sample, stored)
     rows = analyse_many(paths, settings, sample, args.write, args.jobs, args.scheduler,
@@ -158,6 +159,26 @@ def with_units(value: float, unit: str, key: str = "") -> str:
     else:
         text = format_value(value, unit)
     return f"{key} {text}" if key else text
+
+
+def _analysis_part(path, settings: dict, number: int) -> dict:
+    """Version ``number``'s settings that its protocol's analysis takes. A version written
+    before the analysis settings were declared may carry an acquisition setting (``cycles``)
+    that no analysis read, so its results are the recorded value's: it is replayed without
+    it, and stderr says so."""
+    import capillab.protocols as protocols
+
+    if not settings:
+        return settings
+    try:
+        cls = protocols.load(_open_run(path).protocol)
+    except KeyError:            # no such protocol: the reanalysis's row says so
+        return settings
+    kept = {k: v for k, v in settings.items() if k in cls.ANALYSIS_SETTINGS or k not in cls.SETTINGS}
+    for key in settings.keys() - kept.keys():
+        print(printable(f"{path}: analysis version {number}'s settings.{key} is an acquisition setting, "
+                        "which its analysis never took: replayed without it"), file=sys.stderr)
+    return kept
 
 
 def _stored_version(path, number: int) -> dict:

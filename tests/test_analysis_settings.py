@@ -154,3 +154,15 @@ def test_what_each_analysis_reads_is_declared(tmp_path_factory, name):
     undeclared = _Reads.read - cls.ANALYSIS_SETTINGS - cls.RECORD_SETTINGS
     assert not undeclared, f"{name}'s analysis reads {sorted(undeclared)}: declare them"
     assert _Reads.read <= set(cls.SETTINGS), sorted(_Reads.read - set(cls.SETTINGS))
+
+
+def test_a_stored_version_with_an_acquisition_setting_is_replayed_without_it(pull_off_file, capsys):
+    """A version written before the declaration (``--set cycles=1 --write`` stored it, and its
+    results were the recorded cycles'): ``--version N`` replays the analysis settings alone."""
+    from capillab.daq.runfile_cli import _analysis_part
+
+    kept = _analysis_part(pull_off_file, {"cycles": 1, "rupture_force": 2e-6}, 3)
+    assert kept == {"rupture_force": 2e-6}
+    assert capsys.readouterr().err.strip() == (
+        f"{pull_off_file}: analysis version 3's settings.cycles is an acquisition setting, which its "
+        "analysis never took: replayed without it")
