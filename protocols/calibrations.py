@@ -120,12 +120,18 @@ class CalibrateBeam(Protocol):
 
     def __init__(self, settings):
         self.s = settings
+        self.masses = [parse_quantity(m, "kg", "settings.masses") for m in settings["masses"].split(",")]
+
+    @classmethod
+    def check_settings(cls, settings: dict) -> list[str]:
+        """At least three proof masses: the beam's stiffness is a slope with its uncertainty."""
         try:
-            self.masses = [parse_quantity(m, "kg", "setting masses") for m in settings["masses"].split(",")]
-        except ConfigError:
-            raise
-        if len(self.masses) < 3:
-            raise ConfigError("setting masses: at least three masses")
+            masses = [parse_quantity(m, "kg", "settings.masses") for m in settings["masses"].split(",")]
+        except ConfigError as exc:
+            return list(exc.problems)
+        if len(masses) < 3:
+            return [f"settings.masses: at least three masses, got {settings['masses']!r}"]
+        return []
 
     def streams(self):
         return dict(self.STREAMS)
@@ -198,6 +204,8 @@ class CalibrateBeam(Protocol):
 
 class CalibrateShuttle(Protocol):
     NAME = "calibrate-shuttle"
+    #: reanalysis: the mass of k = m (w^2 + 1/tau^2)
+    ANALYSIS_SETTINGS = frozenset({"shuttle_mass"})
     VIEWS = Views(figures=figures.calibrate_shuttle_figures, headline="ringdown")
     BENCH = "lateral-dry"
     STREAMS = {"x": "m", "e": "m"}
@@ -331,6 +339,8 @@ class CalibrateShuttle(Protocol):
 
 class CalibrateCamera(Protocol):
     NAME = "calibrate-camera"
+    #: reanalysis: the gauge length the pixel size is measured against
+    ANALYSIS_SETTINGS = frozenset({"gauge"})
     VIEWS = Views(figures=figures.calibrate_camera_figures, headline="scale")
     BENCH = "camera"
     STREAMS: dict = {}

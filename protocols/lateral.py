@@ -64,6 +64,8 @@ class _Lateral(Protocol):
 
 class LateralStatic(_Lateral):
     NAME = "lateral-static"
+    #: reanalysis: the shuttle's stiffness turns its deflection into the force
+    ANALYSIS_SETTINGS = frozenset({"shuttle_stiffness"})
     VIEWS = Views(nexus_plot=("force", "shift"), figures=figures.lateral_static_figures,
                   headline="force_shift")
     SETTINGS = {**_Lateral.COMMON,
@@ -73,9 +75,20 @@ class LateralStatic(_Lateral):
 
     def __init__(self, settings: dict):
         super().__init__(settings)
-        self.shifts = parse_range(settings["shifts"], "m", "setting shifts")
-        if len(self.shifts) < 3:
-            raise ConfigError("setting shifts: at least three shifts are needed for a slope")
+        self.shifts = parse_range(settings["shifts"], "m", "settings.shifts")
+
+    @classmethod
+    def check_settings(cls, settings: dict) -> list[str]:
+        """At least three shifts: the force against the shift is fitted with a slope and its
+        uncertainty."""
+        try:
+            shifts = parse_range(settings["shifts"], "m", "settings.shifts")
+        except ConfigError as exc:
+            return list(exc.problems)
+        if len(shifts) < 3:
+            return [f"settings.shifts: at least three shifts are needed for a slope, got {len(shifts)} "
+                    f"({settings['shifts']!r})"]
+        return []
 
     def run(self, ctx) -> None:
         stage, daq, sensors = self._prepare(ctx)
@@ -113,6 +126,8 @@ class LateralStatic(_Lateral):
 
 class LateralDynamic(_Lateral):
     NAME = "lateral-dynamic"
+    #: reanalysis: the ring-down fit's skips and the stiffnesses it takes as known
+    ANALYSIS_SETTINGS = frozenset({"shuttle_stiffness", "fit_skips", "lateral_stiffness"})
     VIEWS = Views(live_plot=LivePlot("decay", "decay"), figures=figures.lateral_dynamic_figures,
                   headline="decay")
     SETTINGS = {**_Lateral.COMMON,
