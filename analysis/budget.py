@@ -87,15 +87,56 @@ def pixel_size_scale(run, instrument: str = "camera") -> tuple[float, str]:
     return CAMERA_PIXEL_SIZE_TOLERANCE, "assumed lens magnification tolerance (1 %); calibrate-camera measures it"
 
 
-def role_identity(run, role: str) -> dict:
-    """The instrument identity the run recorded for ``role`` (its bench file's [roles])."""
+def role_name(run, role: str) -> str:
+    """The instrument that played ``role`` in the run (its bench file's [roles]; the role's own
+    name when the bench file names none)."""
     import tomllib
 
     try:
         roles = tomllib.loads(str(run.meta("bench_config", "") or "")).get("roles", {})
     except tomllib.TOMLDecodeError:
         roles = {}
-    return (run.meta("instruments", {}) or {}).get(roles.get(role, role), {}) or {}
+    name = roles.get(role, role) if isinstance(roles, dict) else role
+    return name if isinstance(name, str) else role
+
+
+def role_identity(run, role: str) -> dict:
+    """The instrument identity the run recorded for ``role`` (its bench file's [roles])."""
+    return (run.meta("instruments", {}) or {}).get(role_name(run, role), {}) or {}
+
+
+def has_identities(run) -> bool:
+    """Whether the run file holds its instruments' identities (``instruments``). The session
+    writes them as the run file opens; files written before it did held them only from the
+    close, so such a file whose writer died has none."""
+    return isinstance(run.meta("instruments"), dict)
+
+
+def instrument_figures(run, role: str) -> tuple[dict, str]:
+    """(figures, where) of the instrument behind ``role``: the identity the run recorded as its
+    instruments opened (``where`` "identity": what the driver used, a calibration file's figures
+    included); in a file without identities, its bench file's ``[instruments.NAME]`` table
+    ("bench file": figures as configured, quantities possibly with units, see
+    ``bench_quantity``; a calibration file named there was read only as the instruments opened);
+    ({}, "none") without either."""
+    if has_identities(run):
+        return role_identity(run, role), "identity"
+    table = bench_instrument(run, role_name(run, role))
+    return (table, "bench file") if table else ({}, "none")
+
+
+def bench_quantity(table: dict, key: str, unit: str) -> float | None:
+    """``table[key]`` in SI ``unit``: a number, or a quantity with its unit as a bench file
+    gives it ("5 N/m"); None when absent or not a quantity of that unit."""
+    from capillab.quantities import parse_quantity
+
+    value = table.get(key)
+    if value is None or isinstance(value, bool):
+        return None
+    try:
+        return float(parse_quantity(value, unit, key))
+    except (ValueError, TypeError):
+        return None
 
 
 #: which calibration measures an input (a word of the component's name -> the protocol that

@@ -252,27 +252,72 @@ def rupture_budgets(run, cycles: list[dict]) -> dict:
     return out
 
 
+def beam_stiffness(run) -> tuple[float, float, str, list[str]]:
+    """(k, relative std, source, flags) of the beam behind the ``force`` role (F = k x
+    deflection): its recorded identity (the figures the driver used, a calibrate-beam file's
+    included); in a file without identities (an older writer that died before the end of its
+    run) the bench file's ``stiffness`` and ``stiffness_std``, flagged. A stiffness the bench
+    file took from a calibration file is in neither: its std is then the assumed nominal
+    tolerance (analysis.budget.SAMPLE_TOLERANCES), flagged, and k the ratio force / deflection
+    of the streams (the driver's own product). NaN k: the force instrument is no beam."""
+    from .budget import SAMPLE_TOLERANCES, bench_quantity, instrument_figures, role_name
+
+    beam, where = instrument_figures(run, "force")
+    if where == "identity":
+        k, std = float(beam.get("stiffness", math.nan) or math.nan), float(beam.get("stiffness_std", 0.0) or 0.0)
+        source = str(beam.get("calibration") or "bench file [instruments.force] stiffness_std")
+        return k, std / k if k > 0 else math.nan, source, []
+    name = role_name(run, "force")
+    if beam.get("driver") != "cantilever":
+        return math.nan, math.nan, "", []
+    missing = "the run file holds no instrument identities (its writer stopped before the end of the run)"
+    k = bench_quantity(beam, "stiffness", "N/m")
+    if k and not beam.get("calibration_file"):
+        std = bench_quantity(beam, "stiffness_std", "N/m") or 0.0      # the driver's default: none
+        note = f" ({beam['calibration']})" if beam.get("calibration") else ""
+        return (k, std / k, f"bench file [instruments.{name}] stiffness_std{note}",
+                [f"{missing}: the beam stiffness and its std are the bench file's [instruments.{name}]"])
+    _mode, rel, why = SAMPLE_TOLERANCES["stiffness"]
+    given = f"calibration file {beam['calibration_file']}" if beam.get("calibration_file") else "no stiffness"
+    return (_stiffness_from_streams(run), rel, f"{why}; the run's own figure was not recorded",
+            [f"{missing} and its bench file gives the beam's stiffness as {given}: the stiffness's std "
+             f"is unknown, {rel * 100:g} % assumed"])
+
+
+def _stiffness_from_streams(run) -> float:
+    """The beam stiffness the driver used: |force / deflection| over the samples of the larger
+    deflections (F = -k x deflection, sampled together); NaN without them."""
+    s = run.streams
+    if "force" not in s or "deflection" not in s:
+        return math.nan
+    _, f, d = _deflection_at(s["force"], s["deflection"])
+    big = np.abs(d) > 0.5 * np.max(np.abs(d), initial=0.0)
+    return float(np.median(np.abs(f[big] / d[big]))) if np.any(big & (d != 0)) else math.nan
+
+
 def force_budgets(run, cycles: list[dict]) -> dict:
     """Each cycle's pull-off force std and budget: the beam stiffness (F = k x deflection: its
-    relative std from the force instrument's ``stiffness_std``, a calibrate-beam file's or the
+    relative std from ``beam_stiffness``, the recorded identity's, a calibrate-beam file's or the
     bench file's tolerance) and the sampled peak's resolution (the peak lies within the force
-    change to the next sample: rectangular, std resolution/sqrt(3))."""
+    change to the next sample: rectangular, std resolution/sqrt(3)). ``instrument_flags`` says
+    where a figure had to be taken from elsewhere than the run's recorded identities."""
     from .budget import combine, component
 
-    beam = (run.meta("instruments", {}) or {}).get("force", {}) or {}
-    k, k_std = float(beam.get("stiffness", math.nan) or math.nan), float(beam.get("stiffness_std", 0.0) or 0.0)
-    source = str(beam.get("calibration") or "bench file [instruments.force] stiffness_std")
+    k, k_rel, source, flags = beam_stiffness(run)
     stds, budgets = [], []
     for c in cycles:
         f = c["pull_off_force"]
         comps = [component("peak resolution (force change to the next sample)", "B", c["pull_off_force_resolution"],
                            c["pull_off_force_resolution"] / math.sqrt(3.0), 1.0, "sampling")]
-        if math.isfinite(k) and k > 0:
-            comps.append(component("beam stiffness", "B", k, k_std, f / k, source))
+        if math.isfinite(k) and k > 0 and math.isfinite(k_rel):
+            comps.append(component("beam stiffness", "B", k, k_rel * k, f / k, source))
         std, comps = combine(comps)
         stds.append(std)
         budgets.append(comps)
-    return {"pull_off_force_cycle_std": stds, "pull_off_force_budget": budgets}
+    out = {"pull_off_force_cycle_std": stds, "pull_off_force_budget": budgets}
+    if flags:
+        out["instrument_flags"] = flags
+    return out
 
 
 def analyze_run(run: Run) -> dict:

@@ -18,10 +18,11 @@ analysis.image.measure in bridge mode. Per cycle:
   through the model (independent inputs, first order).
 
 A cycle without a valid frame falls back on the sample's volume and receding angles
-(``inputs`` says which per cycle). The dry reference frame is recorded before dispensing but
-is not used for the measurement: the top solid moves with the gap, so the reference's faces
-are not those of the frames; each frame's faces are found in its own columns outside the
-liquid (the solids are wider than the bridge).
+(``inputs`` says which per cycle, ``input_flags`` why). The pixel size is the camera's recorded
+identity's (in a file without identities, its bench file's: ``camera_pixel_size``). The dry
+reference frame is recorded before dispensing but is not used for the measurement: the top
+solid moves with the gap, so the reference's faces are not those of the frames; each frame's
+faces are found in its own columns outside the liquid (the solids are wider than the bridge).
 """
 from __future__ import annotations
 
@@ -33,7 +34,7 @@ import math
 import numpy as np
 
 from . import nonpinned
-from .budget import combine, component, pixel_size_scale, relative, sample_input
+from .budget import combine, component, has_identities, pixel_size_scale, relative, sample_input
 from .errors import ModelError
 from .events import EventKind
 from .liquids import liquid as find_liquid
@@ -71,8 +72,7 @@ def measure_frames(run) -> dict[int, list[dict]]:
     except RunFileError:
         return {}
     events = _frame_events(run)
-    ids = run.meta("instruments", {}) or {}
-    size = (ids.get("camera", {}) or {}).get("pixel_size")
+    size, _where = camera_pixel_size(run)
     out: dict[int, list[dict]] = {}
     for i, e in _match(np.asarray(times), events):
         if e.kind != str(EventKind.FRAME) or e.cycle < 0:
@@ -81,6 +81,20 @@ def measure_frames(run) -> dict[int, list[dict]]:
         m.update(phase=e.detail, travel=e.value, time=float(times[i]), pixel_size=size)
         out.setdefault(e.cycle, []).append(m)
     return out
+
+
+def camera_pixel_size(run) -> tuple[float | None, str]:
+    """(pixel size in m, where it comes from) of the camera behind the ``camera`` role: the
+    identity the run recorded as its instruments opened ("identity"); in a file without
+    identities (an older writer that died before the end of its run) the bench file's
+    ``pixel_size`` ("bench file"); (None, "none") when neither gives one."""
+    from .budget import bench_quantity, instrument_figures
+
+    cam, where = instrument_figures(run, "camera")
+    size = bench_quantity(cam, "pixel_size", "m") if where == "bench file" else cam.get("pixel_size")
+    if isinstance(size, (int, float)) and not isinstance(size, bool) and math.isfinite(size) and size > 0:
+        return float(size), where
+    return None, "none"
 
 
 #: the bridge measurements of frames already measured by this process, by the frame's bytes
@@ -201,6 +215,7 @@ def per_cycle(run, cycles: list[int], sample: dict) -> dict:
     """Per-cycle lists (aligned with ``cycles``) of the liquid measured on the frames and the
     model's pull-off force from them; the sample's values where a cycle has no valid frame."""
     rows_by_cycle = measure_frames(run)
+    _size, size_from = camera_pixel_size(run)
     liq = find_liquid(sample["liquid"]) if sample.get("liquid") else None
     gamma = float(sample.get("surface_tension", liq.surface_tension if liq else math.nan))
     radius = float(sample.get("gripper_radius", math.nan))
@@ -218,13 +233,19 @@ def per_cycle(run, cycles: list[int], sample: dict) -> dict:
     out.update({"volume_budget": [], "model_pull_off_force_per_cycle": [],
                 "model_pull_off_force_per_cycle_std": [], "inputs": [],
                 "image_frames": [], "image_valid_frames": []})
-    flags = set()
+    flags, fallback = set(), set()      # the frames' own flags; inputs not measured on the frames
     for c in cycles:
         rows = rows_by_cycle.get(c, [])
         m = cycle_liquid(rows)
         if rows and not rows[0].get("pixel_size"):          # no scale: the volume is in px^3
             m["volume"] = m["volume_std"] = math.nan
-            flags.add("the camera has no pixel size: the volume comes from the sample")
+            fallback.add("the camera has no pixel size" + (
+                "" if has_identities(run) else " (the run file holds no instrument identities, its writer "
+                "stopped before the end of the run, and its bench file gives none)")
+                + ": the volume comes from the sample")
+        elif rows and size_from == "bench file":
+            fallback.add("the run file holds no instrument identities (its writer stopped before the end of "
+                         "the run): the camera's pixel size is its bench file's")
         flags.update(f for r in rows if not r.get("valid") for f in r.get("flags", []))
         src = []
         budget = []
@@ -243,6 +264,12 @@ def per_cycle(run, cycles: list[int], sample: dict) -> dict:
             m["volume"], m["volume_std"], where["volume"] = s_volume, tol.std, tol.source
             budget = [component("liquid volume (sample)", "B", s_volume, tol.std, 1.0, tol.source)]
             src.append("volume: sample")
+            # a run with frames, of which this cycle's give no volume (numbered from 1, as the
+            # summary's table and the engine's log number them)
+            if rows_by_cycle:
+                why = ("no camera frame" if not rows else "no valid camera frame" if not m["valid_frames"]
+                       else "no pixel size for its frames")
+                fallback.add(f"cycle {c + 1}: {why}: its volume is the sample's nominal {s_volume * 1e12:.4g} nL")
         for face, default, solid in (("top", s_top, "gripper"), ("bottom", s_bottom, "component")):
             key = f"theta_{solid}_receding_deg" if f"theta_{solid}_receding_deg" in sample else f"theta_{solid}_deg"
             if not math.isfinite(m[f"receding_angle_{face}"]):
@@ -280,6 +307,8 @@ def per_cycle(run, cycles: list[int], sample: dict) -> dict:
         out["image_reference"] = REFERENCE_NOTE
     if flags:
         out["image_flags"] = sorted(flags)
+    if fallback:
+        out["input_flags"] = sorted(fallback)
     return out
 
 

@@ -190,49 +190,33 @@ def execute(prepared: Prepared, operator: Operator | None = None, listeners=(),
     """Open the bench, run the protocol, close the file, analyse it."""
     from .engine import RunContext, run_protocol
     from .instruments import Instruments
-    from .recorder import RunRecorder, unique_run_path
 
     req, proto_cls, protocol = prepared.request, prepared.proto_cls, prepared.protocol
     sim = prepared.sim_bench
     try:
-        path = unique_run_path(req.out_dir, proto_cls.NAME)
-        metadata = {
-            "operator": req.operator_name, "sample": prepared.bench.sample, "settings": prepared.settings,
-            "protocol_config": json.dumps(prepared.settings, default=float),
-            "bench_config": prepared.bench_text, "simulated": bool(req.sim),
-            "settings_units": {k: spec.unit for k, spec in proto_cls.SETTINGS.items()
-                               if k in prepared.settings and spec.unit},
-        }
-        if prepared.liquid:
-            metadata["liquid"] = prepared.liquid
-        recorder = RunRecorder(path, proto_cls.NAME, metadata, protocol.streams(),
-                               images=protocol.images(prepared.bench.raw))
         instruments = Instruments(prepared.bench, in_process=sim.in_process if sim else None)
-        status, reason = "failed", ""
         try:
-            try:
-                instruments.connect()
-            except Exception as exc:   # any failure to open is a failed run, with its file
-                reason = f"cannot connect the instruments: {exc}"
-                recorder.event("fault", detail=reason[:200])
-                recorder.close("failed", reason)
+            recorder, reason = _open_run(prepared, instruments)
+            path, status = recorder.path, "failed"
+            if recorder.closed:         # the instruments did not open: a failed run, with its file
                 return Outcome(path, "failed", reason, protocol_cls=proto_cls)
-            ids = instruments.identities()
-            ctx = RunContext(instruments, recorder, prepared.settings, prepared.bench.sample,
-                             operator=_operator_for(prepared, operator, instruments), simulated=bool(req.sim),
-                             max_sample_gap=float(prepared.settings.get("max_sample_gap", 0.1)))
-            ctx.interlocks = prepared.interlocks
-            ctx.listeners.extend(listeners)
-            if on_context is not None:
-                on_context(ctx)
-            status, reason = run_protocol(protocol, ctx)
-            end_meta = {"instruments": ids}
-            if sim is not None and isinstance(sim.world, _World):
-                end_meta["simulation_truth"] = sim.world.truth
-            status, reason = _close(recorder, status, reason, end_meta)
+            try:
+                ctx = RunContext(instruments, recorder, prepared.settings, prepared.bench.sample,
+                                 operator=_operator_for(prepared, operator, instruments), simulated=bool(req.sim),
+                                 max_sample_gap=float(prepared.settings.get("max_sample_gap", 0.1)))
+                ctx.interlocks = prepared.interlocks
+                ctx.listeners.extend(listeners)
+                if on_context is not None:
+                    on_context(ctx)
+                status, reason = run_protocol(protocol, ctx)
+                end_meta = {}
+                if sim is not None and isinstance(sim.world, _World):
+                    end_meta["simulation_truth"] = sim.world.truth
+                status, reason = _close(recorder, status, reason, end_meta)
+            finally:
+                if not recorder.closed:
+                    _close(recorder, "failed", reason or "interrupted", None)
         finally:
-            if not recorder.closed:
-                _close(recorder, "failed", reason or "interrupted", None)
             instruments.close()
     finally:
         if sim is not None:
@@ -241,6 +225,44 @@ def execute(prepared: Prepared, operator: Operator | None = None, listeners=(),
     if req.analyze and recorder.disk_full is None:      # a full disk takes no results
         analyse_into(outcome, write=True)
     return outcome
+
+
+def _open_run(prepared: Prepared, instruments) -> tuple:
+    """(recorder, reason): connect the instruments, then open the run file with their identities
+    (model, calibration, stiffness and its std, pixel size) among its first attributes. They are
+    queried from the instruments as they open, so they are known before the first sample, and
+    a file whose writer dies keeps them: an HDF5 file in SWMR mode takes no new attribute, and
+    the ones written at the close are lost with the process. Instruments that do not open give a
+    failed run's file, already closed, and the reason."""
+    from .recorder import RunRecorder, unique_run_path
+
+    req, proto_cls, protocol = prepared.request, prepared.proto_cls, prepared.protocol
+    path = unique_run_path(req.out_dir, proto_cls.NAME)
+    metadata = {
+        "operator": req.operator_name, "sample": prepared.bench.sample, "settings": prepared.settings,
+        "protocol_config": json.dumps(prepared.settings, default=float),
+        "bench_config": prepared.bench_text, "simulated": bool(req.sim),
+        "settings_units": {k: spec.unit for k, spec in proto_cls.SETTINGS.items()
+                           if k in prepared.settings and spec.unit},
+    }
+    if prepared.liquid:
+        metadata["liquid"] = prepared.liquid
+
+    def recorder(meta: dict) -> RunRecorder:
+        return RunRecorder(path, proto_cls.NAME, meta, protocol.streams(), images=protocol.images(prepared.bench.raw))
+
+    try:
+        instruments.connect()
+    except Exception as exc:   # any failure to open is a failed run, with its file
+        reason = f"cannot connect the instruments: {exc}"
+        rec = recorder(metadata)
+        rec.event("fault", detail=reason[:200])
+        rec.close("failed", reason)
+        return rec, reason
+    except BaseException:      # interrupted while the instruments open: the file says so
+        recorder(metadata).close("failed", "interrupted")
+        raise
+    return recorder({**metadata, "instruments": instruments.identities()}), ""
 
 
 def _close(recorder, status: str, reason: str, end_meta: dict | None) -> tuple[str, str]:

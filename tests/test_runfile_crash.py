@@ -43,6 +43,12 @@ def test_kill_9_during_a_pull_off_keeps_the_finished_cycles(tmp_path):
     assert result["cycles"] == 1 and result["incomplete_cycles"] == 1
     force = result["pull_off_force"][0]
     assert 0.5 * result["model_pull_off_force"] < force < 1.5 * result["model_pull_off_force"]
+    # the instruments' identities were written as the file opened: the beam's 3 % tolerance is
+    # in the finished cycle's std, and the volume is the frames', not the sample's
+    stiff = [c for c in result["pull_off_force_budget"][0] if c["name"] == "beam stiffness"]
+    assert stiff and stiff[0]["contribution"] == pytest.approx(0.03 * force, rel=1e-9)
+    assert "instrument_flags" not in result and "input_flags" not in result
+    assert result["model_inputs"] == "camera"
 
     code, out, err = cli("recover", str(path))
     assert code == 0, err
