@@ -64,6 +64,22 @@ def check_overrides(protocol_cls, settings: dict, sample: dict, recorded_sample:
     return parsed_settings, parsed_sample
 
 
+#: said of an unfinished file without its instruments' identities whose analysis did not say
+#: itself what it took instead
+NO_IDENTITIES = ("the run file holds no instrument identities (its writer stopped before the end of the run, "
+                 "and wrote them only at the close): calibrations and tolerances the analysis reads from them "
+                 "are missing, and so is their share of the uncertainties")
+
+
+def _flag_missing_identities(run, result: dict) -> None:
+    """``instrument_flags`` for an unfinished file without identities (written before the session
+    recorded them as the file opens), unless the protocol's analysis flagged them itself."""
+    from capillab.analysis.budget import has_identities
+
+    if not has_identities(run) and not result.get("instrument_flags"):
+        result["instrument_flags"] = [NO_IDENTITIES]
+
+
 def analyse_path(path: str, settings: dict | None = None, sample: dict | None = None,
                  write: bool = False) -> dict:
     """One file's reanalysis: {file, protocol, status, ok, error, result, changed, version}."""
@@ -98,6 +114,7 @@ def analyse_path(path: str, settings: dict | None = None, sample: dict | None = 
         return row
     if run.unfinished and isinstance(result, dict):
         result.setdefault("unfinished", True)
+        _flag_missing_identities(run, result)
     row.update(ok=True, result=result, changed=changed)
     if write:
         if run.opened == "swmr":

@@ -112,6 +112,8 @@ def _analyze_one(args, path, settings: dict, sample: dict, stored: dict | None) 
         import capillab.protocols as protocols
 
         print(protocols.load(row["protocol"]).summary(result))
+        for flag in result.get("instrument_flags") or []:   # figures not from the run's own record
+            print(printable(f"flag: {flag}"))
         if result.get("unfinished"):
             print("unfinished run: only the cycles completed before the file was left are shown")
         for key, (old, new) in (row.get("changed") or {}).items():

@@ -126,3 +126,26 @@ def test_frames_without_a_pixel_size_take_the_nominal_volume_and_say_so(complete
                for f in got["input_flags"])
     assert any("the camera has no pixel size (the run file holds no instrument identities" in f
                for f in got["input_flags"])
+
+
+def test_analyze_says_which_figures_are_not_the_runs_own(complete, opened_attrs, tmp_path):
+    from clirun import run_cli
+
+    from capillab.daq.batch import NO_IDENTITIES, analyse_path
+
+    path, _full = complete
+    _crashed(path, tmp_path / "old.h5", opened_attrs - {"instruments"})
+    code, out, err = run_cli("analyze", str(tmp_path / "old.h5"))
+    assert code == 0, err
+    assert "flag: the run file holds no instrument identities" in out and "beam stiffness" in out
+
+    # a force instrument the pull-off analysis takes no figure of from the bench file: the
+    # missing identities are said for it
+    def sensor(text):
+        return text.replace('driver = "cantilever"', 'driver = "femtotools-ft-s270"')
+
+    _crashed(path, tmp_path / "sensor.h5", opened_attrs - {"instruments"}, sensor)
+    row = analyse_path(str(tmp_path / "sensor.h5"))
+    assert row["ok"], row["error"]
+    assert row["result"]["instrument_flags"] == [NO_IDENTITIES]
+    assert "beam stiffness" not in [c["name"] for c in row["result"]["pull_off_force_budget"][0]]
