@@ -319,6 +319,9 @@ class PullOff(Protocol):
                          f"{pm('model_rupture_distance', 1e6)} um; Israelachvili "
                          f"{result['model_israelachvili_force'] * 1e6:.2f}{pm('model_israelachvili_force', 1e6)} uN")
         lines += [f"note: {n}" for n in result.get("ignored_overrides", [])]
+        # a volume or pixel size that is not the frames' and the recorded camera's: said where
+        # the numbers are (capillab analyze says the instruments' own, instrument_flags)
+        lines += [f"flag: {f}" for f in result.get("input_flags", [])]
         return "\n".join(lines)
 
 
