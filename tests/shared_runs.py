@@ -37,6 +37,30 @@ class SharedRun:
     reason: str
     analysis: dict | None
     analysis_error: str | None
+    # the settings the run's own analysis read (tests/test_analysis_settings.py checks that
+    # each protocol declares them), noted as it ran: no second analysis to find them
+    settings_read: list[str] | None = None
+
+
+class _Reads(dict):
+    """A run's settings, noting in ``into`` every key read (a copy by ``dict(...)`` or
+    ``{**...}`` would escape it: no analysis here copies them)."""
+
+    def __init__(self, value: dict, into: set):
+        super().__init__(value)
+        self.into = into
+
+    def __getitem__(self, key):
+        self.into.add(key)
+        return super().__getitem__(key)
+
+    def get(self, key, default=None):
+        self.into.add(key)
+        return super().get(key, default)
+
+    def __contains__(self, key):
+        self.into.add(key)
+        return super().__contains__(key)
 
 
 def shared_dir(tmp_path_factory) -> Path:
@@ -90,11 +114,23 @@ def shared_run(tmp_path_factory, protocol: str, seed: int, overrides: dict, wait
 
 
 def _make(out: Path, protocol: str, seed: int, overrides: dict) -> SharedRun:
+    from capillab.analysis.runfile import Run
     from capillab.daq.output import clean
     from capillab.daq.session import RunRequest, run_session
 
-    outcome = run_session(RunRequest(protocol=protocol, sim=True, seed=seed, out_dir=str(out),
-                                     assume_yes=True, overrides=dict(overrides)))
+    reads: set[str] = set()
+    meta = Run.meta
+
+    def noting(self, key, default=None):     # the session's analysis reads its run through this
+        value = meta(self, key, default)
+        return _Reads(value, reads) if key == "settings" and isinstance(value, dict) else value
+
+    Run.meta = noting
+    try:
+        outcome = run_session(RunRequest(protocol=protocol, sim=True, seed=seed, out_dir=str(out),
+                                         assume_yes=True, overrides=dict(overrides)))
+    finally:
+        Run.meta = meta
     analysis = clean(outcome.analysis) if outcome.analysis is not None else None
     return SharedRun(str(outcome.run_file), outcome.status, outcome.reason or "", analysis,
-                     outcome.analysis_error)
+                     outcome.analysis_error, sorted(reads))

@@ -6,8 +6,6 @@ nothing is written. ``capillab protocols NAME`` marks them. The declaration is c
 what each analysis reads of the settings on its protocol's shared simulated run."""
 from __future__ import annotations
 
-import dataclasses
-
 import h5py
 import numpy as np
 import pytest
@@ -101,59 +99,24 @@ def test_protocols_listing_marks_the_analysis_and_recorded_settings():
     assert "\n    cycles " in out          # an acquisition setting: unmarked
 
 
-class _Reads(dict):
-    """The run's settings, noting every key the analysis reads (a copy by ``dict(...)`` or
-    ``{**...}`` would escape it: no analysis here copies them)."""
-
-    read: set[str] = set()
-
-    def __getitem__(self, key):
-        _Reads.read.add(key)
-        return super().__getitem__(key)
-
-    def get(self, key, default=None):
-        _Reads.read.add(key)
-        return super().get(key, default)
-
-    def __contains__(self, key):
-        _Reads.read.add(key)
-        return super().__contains__(key)
-
-
-def _noting(run):
-    """``run`` whose ``meta("settings")`` is a ``_Reads`` (a subclass survives the reanalysis's
-    ``dataclasses.replace``)."""
-    from capillab.analysis.runfile import Run
-
-    class Noting(Run):
-        def meta(self, key, default=None):
-            value = super().meta(key, default)
-            return _Reads(value) if key == "settings" and isinstance(value, dict) else value
-
-    return Noting(**{f.name: getattr(run, f.name) for f in dataclasses.fields(Run)})
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(protocols.PROTOCOLS))
 def test_what_each_analysis_reads_is_declared(tmp_path_factory, name):
-    """The settings each protocol's reanalysis reads on its shared run (tests/shared_runs.py,
-    the every-protocol file checks' runs: made once per session) are among its declared
-    analysis or recorded settings: a new read of an undeclared one fails here."""
+    """The settings each protocol's analysis read on its shared run (tests/shared_runs.py, the
+    every-protocol file checks' runs: made once per session, their reads noted as the session
+    analysed them) are among its declared analysis or recorded settings: a new read of an
+    undeclared one fails here."""
     from shared_runs import shared_run
     from short_runs import every_protocol
 
-    from capillab.analysis.reanalysis import reanalyze
-    from capillab.analysis.runfile import read_run
-
     seed, settings = every_protocol().get(name, (1, {}))
     run = shared_run(tmp_path_factory, name, seed, settings)
-    assert run.status == "completed", run.reason
+    assert run.status == "completed" and run.analysis_error is None, (run.reason, run.analysis_error)
     cls = protocols.load(name)
-    _Reads.read = set()
-    reanalyze(_noting(read_run(run.run_file)), cls)
-    undeclared = _Reads.read - cls.ANALYSIS_SETTINGS - cls.RECORD_SETTINGS
+    read = set(run.settings_read or ())
+    undeclared = read - cls.ANALYSIS_SETTINGS - cls.RECORD_SETTINGS
     assert not undeclared, f"{name}'s analysis reads {sorted(undeclared)}: declare them"
-    assert _Reads.read <= set(cls.SETTINGS), sorted(_Reads.read - set(cls.SETTINGS))
+    assert read <= set(cls.SETTINGS), sorted(read - set(cls.SETTINGS))
 
 
 def test_a_stored_version_with_an_acquisition_setting_is_replayed_without_it(pull_off_file, capsys):
