@@ -93,23 +93,28 @@ def results_table(results: dict) -> list[dict]:
     return rows
 
 
+def _leaves(results: dict, prefix: str = ""):
+    """(dotted key, value) of every result that is not a dict, a nested result's under its
+    dotted key (``evaporation.rate``); the ``units`` map left out."""
+    for k, v in results.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            if key != "units":
+                yield from _leaves(v, f"{key}.")
+        else:
+            yield key, v
+
+
 def flat_scalars(results: dict) -> dict:
     """Every scalar result (number, text or None), a nested result's under its dotted key
     (``evaporation.rate``, ``laws.static.theta_s``), a list of texts (``flags``) as one text
     joined by "; "; ``units`` left out."""
     out: dict = {}
-
-    def walk(prefix: str, d: dict) -> None:
-        for k, v in d.items():
-            key = f"{prefix}{k}"
-            if isinstance(v, dict):
-                if key != "units":
-                    walk(f"{key}.", v)
-            elif v is None or isinstance(v, (int, float, str)):
-                out[key] = v
-            elif isinstance(v, list) and v and all(isinstance(x, str) for x in v):
-                out[key] = "; ".join(v)
-    walk("", results)
+    for key, v in _leaves(results):
+        if v is None or isinstance(v, (int, float, str)):
+            out[key] = v
+        elif isinstance(v, list) and v and all(isinstance(x, str) for x in v):
+            out[key] = "; ".join(v)
     return out
 
 
@@ -124,19 +129,13 @@ def item_tables(results: dict) -> dict[str, list[dict]]:
     result's under its dotted key (``evaporation.rate_budget``); a list of such lists (a
     budget per cycle) as one table whose ``list_index`` says which list a row is from."""
     out: dict[str, list[dict]] = {}
-
-    def walk(prefix: str, d: dict) -> None:
-        for k, v in d.items():
-            key = f"{prefix}{k}"
-            if isinstance(v, dict):
-                if key != "units":
-                    walk(f"{key}.", v)
-            elif isinstance(v, list) and v and all(_record(x) for x in v):
-                out[key] = v
-            elif isinstance(v, list) and v and all(isinstance(x, list) and all(_record(y) for y in x) for x in v) \
-                    and any(v):
-                out[key] = [{"list_index": i, **rec} for i, recs in enumerate(v) for rec in recs]
-    walk("", results)
+    for key, v in _leaves(results):
+        if not isinstance(v, list) or not v:
+            continue
+        if all(_record(x) for x in v):
+            out[key] = v
+        elif all(isinstance(x, list) and all(_record(y) for y in x) for x in v) and any(v):
+            out[key] = [{"list_index": i, **rec} for i, recs in enumerate(v) for rec in recs]
     return out
 
 
