@@ -42,7 +42,7 @@ class SharedRun:
     settings_read: list[str] | None = None
 
 
-class _Reads(dict):
+class SettingsReads(dict):
     """A run's settings, noting in ``into`` every key read (a copy by ``dict(...)`` or
     ``{**...}`` would escape it: no analysis here copies them)."""
 
@@ -123,7 +123,7 @@ def _make(out: Path, protocol: str, seed: int, overrides: dict) -> SharedRun:
 
     def noting(self, key, default=None):     # the session's analysis reads its run through this
         value = meta(self, key, default)
-        return _Reads(value, reads) if key == "settings" and isinstance(value, dict) else value
+        return SettingsReads(value, reads) if key == "settings" and isinstance(value, dict) else value
 
     Run.meta = noting
     try:

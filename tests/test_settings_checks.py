@@ -6,25 +6,10 @@ from __future__ import annotations
 
 import pytest
 from clirun import run_cli
+from shared_runs import SettingsReads
 
 from capillab import protocols
 from capillab.daq.settings import resolve_settings
-
-
-class _Reads(dict):
-    """A settings dict that notes the keys read from it."""
-
-    def __init__(self, *args):
-        super().__init__(*args)
-        self.read: set[str] = set()
-
-    def __getitem__(self, key):
-        self.read.add(key)
-        return super().__getitem__(key)
-
-    def get(self, key, default=None):
-        self.read.add(key)
-        return super().get(key, default)
 
 
 @pytest.fixture(scope="module")
@@ -49,9 +34,10 @@ def test_defaults_pass_and_no_bench_supplied_setting_is_read_early(bench_tables,
     read none of the keys the protocol's simulated bench supplies (those are checked after the
     bench starts, in the constructor), or it could refuse what the bench makes right."""
     cls = protocols.load(name)
-    settings = _Reads(resolve_settings(cls.SETTINGS, complete=False))
+    read: set[str] = set()
+    settings = SettingsReads(resolve_settings(cls.SETTINGS, complete=False), read)
     assert cls.check_settings(settings) == []
-    assert not settings.read & bench_tables[cls.BENCH], (name, settings.read & bench_tables[cls.BENCH])
+    assert not read & bench_tables[cls.BENCH], (name, read & bench_tables[cls.BENCH])
 
 
 @pytest.mark.parametrize("args, line", [
