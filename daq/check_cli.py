@@ -13,7 +13,7 @@ def cmd_check(args) -> int:
     raw, _text, sim = open_bench(sim=args.sim, bench_file=args.bench)
     try:
         bench = check_bench(raw)
-        _check_protocol_keys(bench.protocol)
+        _check_protocol_keys(bench.protocol, str((raw.get("bench") or {}).get("name", "")))
         if not args.connect:
             out = {"bench": args.bench or f"simulated {args.sim}", "valid": True,
                    "instruments": {n: {"driver": s.name, "capabilities": [c.__name__ for c in s.capabilities]}
@@ -46,7 +46,7 @@ def cmd_check(args) -> int:
     return 0 if all(e["ok"] for e in report["instruments"].values()) else 1
 
 
-def _check_protocol_keys(table: dict) -> None:
+def _check_protocol_keys(table: dict, bench_name: str = "") -> None:
     """A ``[protocol]`` key is a setting of some protocol: a misspelt one (``approach_limt``)
     is refused here, as ``run`` would refuse it, not passed as valid. ConfigError listing them."""
     if not table:
@@ -55,7 +55,15 @@ def _check_protocol_keys(table: dict) -> None:
 
     import capillab.protocols as protocols
 
-    known = sorted({k for name in protocols.PROTOCOLS for k in protocols.load(name).SETTINGS})
+    # protocols loaded one by one until every key is known (loading all 19 takes a second;
+    # only a key that no protocol has needs them all)
+    seen: set[str] = set()
+    # the protocol a served bench is named after first: its table is mostly that protocol's
+    for name in sorted(protocols.PROTOCOLS, key=lambda n: (n != bench_name, not bench_name or bench_name not in n)):
+        seen |= set(protocols.load(name).SETTINGS)
+        if set(table) <= seen:
+            return
+    known = sorted(seen)
     problems = []
     for key in table:
         if key not in known:
