@@ -1,6 +1,7 @@
 """``capillab image measure|calibrate``: the image pipeline on files, folders and videos."""
 from __future__ import annotations
 
+import math
 import sys
 
 from .errors import ConfigError
@@ -27,22 +28,46 @@ def add_parser(sub) -> None:
     c.set_defaults(func=cmd_calibrate)
 
 
-def _pixel_size(args):
+def _pixel_size(args) -> tuple[float | None, float | None]:
+    """(pixel size, its std): ``--scale`` (no std given), or a calibration file's ``[camera]``
+    ``pixel_size`` and ``pixel_size_std`` (calibrate-camera writes both)."""
     if args.scale and args.calibration:
         raise ConfigError("give --scale or --calibration, not both")
     if args.scale:
         value = parse_quantity(args.scale, "m", "--scale")
         if not value > 0:
             raise ConfigError("--scale must be positive")
-        return value
+        return value, None
     if args.calibration:
         from .settings import load_toml
 
         cam = load_toml(args.calibration, "calibration file").get("camera", {})
         if "pixel_size" not in cam:
             raise ConfigError(f"calibration file {args.calibration}: no [camera] pixel_size")
-        return float(cam["pixel_size"])
-    return None
+        std = cam.get("pixel_size_std")
+        return float(cam["pixel_size"]), float(std) if isinstance(std, (int, float)) and std > 0 else None
+    return None, None
+
+
+#: how a length-like result scales with the pixel size (its units' power of m)
+_LENGTH_POWER = {"m": 1, "m^2": 2, "m^3": 3}
+
+
+def with_scale_std(result: dict, size: float, size_std: float) -> dict:
+    """The measurement's stds with the pixel size's own std added: a length in m^n goes as
+    size^n, so its relative std gains n x (size_std / size), in quadrature with the image's
+    (GUM 5.1.2, uncorrelated inputs)."""
+    units = result.get("units") or {}
+    rel = size_std / size
+    for key, unit in units.items():
+        power = _LENGTH_POWER.get(unit)
+        std_key = f"{key}_std"
+        value, std = result.get(key), result.get(std_key)
+        if power and not key.endswith("_std") and isinstance(value, (int, float)) and isinstance(std, (int, float)):
+            result[std_key] = math.hypot(std, power * abs(value) * rel)
+    result["pixel_size_std"] = size_std
+    result.setdefault("flags", []).append("the pixel size's std (calibration file) is in the lengths' stds")
+    return result
 
 
 def cmd_measure(args) -> int:
@@ -51,7 +76,7 @@ def cmd_measure(args) -> int:
 
     from .output import print_json
 
-    size = _pixel_size(args)
+    size, size_std = _pixel_size(args)
     try:
         ref = read_image(args.reference) if args.reference else None
     except ImageError as exc:
@@ -70,6 +95,8 @@ def cmd_measure(args) -> int:
                 except ValueError as exc:
                     why = _one_line(exc)
                     r = {"valid": False, "flags": [why], "reason": why}
+                if size and size_std and r.get("valid", True) and r.get("mode") not in ("slope", "tube"):
+                    r = with_scale_std(r, size, size_std)
                 r["image"] = label
                 results.append(r)
         except ImageError as exc:

@@ -1,6 +1,7 @@
 """The image pipeline on synthetic back-lit images with known truth (exact Young-Laplace
 profiles, blur, noise, uneven light, tilt), and the image CLI."""
 import json
+import math
 
 import numpy as np
 import pytest
@@ -178,3 +179,26 @@ def test_invalid_result_exits_1_with_a_readable_flag_and_sizes_are_capped(tmp_pa
     write_image(tiny, np.full((4, 4), 1.0))
     code, out, err = cli("image", "measure", str(tiny), "--scale", "2um")
     assert code == 2 and "too small" in err
+
+
+def test_a_calibration_files_pixel_size_std_reaches_the_lengths(tmp_path):
+    """`image measure --calibration` propagates the file's pixel_size_std: a length's relative
+    std gains that of the pixel size, a volume's three times it (GUM 5.1.2); --scale has none.
+    It was ignored: the same stds with a pixel size known to 1e-4 or to 5e-3."""
+    sc = synth.Scene(theta_top=50, theta_bottom=70, blur=2, noise=0.02)
+    img, _truth = synth.render(sc)
+    ref, _ = synth.render(sc, wet=False, rng=np.random.default_rng(3))
+    write_image(tmp_path / "a.png", img)
+    write_image(tmp_path / "ref.png", ref)
+    got = {}
+    for name, rel in (("tight", 1e-9), ("loose", 5e-3)):
+        (tmp_path / f"{name}.toml").write_text(f"[camera]\npixel_size = 2e-6\npixel_size_std = {2e-6 * rel}\n")
+        code, out, err = cli("image", "measure", str(tmp_path / "a.png"), "--reference", str(tmp_path / "ref.png"),
+                             "--calibration", str(tmp_path / f"{name}.toml"), "--json")
+        assert code == 0, err
+        got[name] = json.loads(out)
+    tight, loose = got["tight"], got["loose"]
+    assert loose["gap_std"] == pytest.approx(math.hypot(tight["gap_std"], 5e-3 * loose["gap"]), rel=1e-6)
+    assert loose["volume_std"] == pytest.approx(math.hypot(tight["volume_std"], 3 * 5e-3 * loose["volume"]), rel=1e-6)
+    assert loose["contact_angle_top_left_std"] == tight["contact_angle_top_left_std"]     # angles: no scale
+    assert loose["pixel_size_std"] == pytest.approx(1e-8)
