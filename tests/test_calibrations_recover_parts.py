@@ -81,8 +81,8 @@ def test_camera_calibration_file_recovers_gap_and_volume(calibrated):
     cam.set_view("wet")
     frame = cam.grab()
     true = frame.meta["truth"]
-    calibrated_size = _pixel_size(argparse.Namespace(scale=None, calibration=a["calibration_file"]))
-    assert calibrated_size == pytest.approx(a["pixel_size"])
+    calibrated_size, calibrated_std = _pixel_size(argparse.Namespace(scale=None, calibration=a["calibration_file"]))
+    assert calibrated_size == pytest.approx(a["pixel_size"]) and calibrated_std == pytest.approx(a["pixel_size_std"])
     err = {}
     for name, size in (("nominal", 2e-6), ("calibrated", calibrated_size)):
         r = measure.measure(frame.image, ref.image, pixel_size=size)
