@@ -298,7 +298,8 @@ def to_netcdf_dataset(run: Run):
                            {"long_name": "units of event_value, per event"})
     results = run.results or {}
     units = results.get("units") if isinstance(results.get("units"), dict) else {}
-    values = flat_scalars(results) | {k: v for k, v in results.items() if _number_list(v)}
+    scalars = flat_scalars(results)
+    values = scalars | {k: v for k, v in results.items() if _number_list(v)}
     for key, value in values.items():
         name = _nc_name(key)
         attrs = _cf_attrs(unit_of(key, units), f"result {key}")
@@ -347,7 +348,7 @@ def to_netcdf_dataset(run: Run):
     for key, value in (sample.items() if isinstance(sample, dict) else ()):
         if isinstance(value, str):
             attrs[f"sample_{key}"] = value
-    for key, value in flat_scalars(results).items():
+    for key, value in scalars.items():
         if isinstance(value, str):     # texts (a status, a model's name, the flags) as attributes
             attrs[_nc_name(key)] = value
     return xr.Dataset(data, coords=coords, attrs=attrs)

@@ -95,7 +95,7 @@ def cmd_measure(args) -> int:
                 except ValueError as exc:
                     why = _one_line(exc)
                     r = {"valid": False, "flags": [why], "reason": why}
-                if size and size_std and r.get("valid", True) and r.get("mode") not in ("slope", "tube"):
+                if size and size_std and r.get("valid", True):
                     r = with_scale_std(r, size, size_std)
                 r["image"] = label
                 results.append(r)

@@ -159,7 +159,7 @@ class RunRecorder:
             sg.attrs["rate"] = np.nan
             # a checksum per chunk (HDF5's Fletcher-32 filter): a damaged block is a read error,
             # not data that silently changed
-            kw = {"compression": compression, "fletcher32": True} if compression else {"fletcher32": True}
+            kw = {"fletcher32": True} | ({"compression": compression} if compression else {})
             t = sg.create_dataset("time", shape=(0,), maxshape=(None,), dtype="<f8", chunks=(4096,), **kw)
             t.attrs["units"] = "s"
             v = sg.create_dataset("value", shape=(0,), maxshape=(None,), dtype="<f8", chunks=(4096,), **kw)

@@ -138,7 +138,6 @@ def prepare(request: RunRequest) -> Prepared:
         # before the simulated bench starts; a bench file's own [protocol] table is known only
         # below (nothing is open before execute either way)
         _check_settings(proto_cls, early)
-    if request.sim:
         log.info("starting the simulated %s bench", proto_cls.BENCH)
         raw, text, sim_bench = open_bench(proto_cls.BENCH, faults=request.faults or None,
                                           seed=request.seed, in_process=True, speed=request.speed)
@@ -269,6 +268,9 @@ def _open_run(prepared: Prepared, instruments) -> tuple:
 
     try:
         instruments.connect()
+        # queried with the connection: a query that fails, or an interrupt in it, takes the
+        # same ways out as a failed connect (a failed run's file saying why)
+        identities = instruments.identities()
     except Exception as exc:   # any failure to open is a failed run, with its file
         reason = f"cannot connect the instruments: {exc}"
         rec = recorder(metadata)
@@ -278,7 +280,7 @@ def _open_run(prepared: Prepared, instruments) -> tuple:
     except BaseException:      # interrupted while the instruments open: the file says so
         recorder(metadata).close("failed", "interrupted")
         raise
-    return recorder({**metadata, "instruments": instruments.identities()}), ""
+    return recorder({**metadata, "instruments": identities}), ""
 
 
 def _close(recorder, status: str, reason: str, end_meta: dict | None) -> tuple[str, str]:

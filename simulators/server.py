@@ -195,14 +195,13 @@ class PtyServer(_Server):
                 return
 
     def stop(self) -> None:
-        super().stop()
+        # the slave closed first: it ends a write blocked on a full line, so the thread is not
+        # waited for in vain; the thread closes the master itself as it leaves
+        self._stop.set()
         with contextlib.suppress(OSError):
             os.close(self.slave)
         self.slave = -1
-        if self.thread is not None and self.thread.is_alive():
-            # a write blocked on a full line: the slave closed above ends it; the thread closes
-            # the master itself as it leaves
-            self.thread.join(timeout=2)
+        super().stop()
 
 
 class TcpServer(_Server):

@@ -231,3 +231,21 @@ def test_every_model_option_has_help_and_protocol_summaries_are_whole_and_own():
     texts = [protocols.summary(name) for name in protocols.PROTOCOLS]
     assert all(t.endswith(".") for t in texts)
     assert len(set(texts)) == len(texts)            # calibrate-shuttle/-camera have their own
+
+
+def test_an_identity_query_that_fails_leaves_a_failed_run_file_saying_why(tmp_path, monkeypatch):
+    """The instruments' identities are queried with the connection, before the run file opens:
+    a query that fails is a failed run whose file says why (it left a 0-byte file)."""
+    from capillab.analysis.runfile import read_run
+    from capillab.daq.instruments import Instruments
+    from capillab.daq.session import RunRequest, run_session
+
+    def broken(self):
+        raise RuntimeError("identity query broke")
+
+    monkeypatch.setattr(Instruments, "identities", broken)
+    out = run_session(RunRequest("calibrate-camera", sim=True, out_dir=str(tmp_path), assume_yes=True,
+                                 overrides={"frames": 2}))
+    assert out.status == "failed" and "identity query broke" in out.reason
+    run = read_run(out.run_file)
+    assert run.status == "failed" and "identity query broke" in run.attrs["reason"]
